@@ -1,0 +1,3 @@
+//! # msreg-robust
+//!
+//! Robust estimators and refiners that implement the ports of `msreg-geometry`.

@@ -1,0 +1,3 @@
+//! `cargo xtask`: msreg's command-line interface and project tasks.
+
+fn main() {}
