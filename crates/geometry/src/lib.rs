@@ -19,6 +19,7 @@ pub mod cloud;
 pub mod correspondence;
 pub mod descriptors;
 pub mod error;
+pub mod neighbors;
 pub mod ports;
 pub mod transform;
 
