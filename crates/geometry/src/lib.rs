@@ -19,9 +19,13 @@ pub mod cloud;
 pub mod correspondence;
 pub mod descriptors;
 pub mod error;
+pub mod fpfh;
+pub mod matcher;
 pub mod neighbors;
+pub mod normals;
 pub mod ports;
 pub mod transform;
+pub mod voxel;
 
 pub use cloud::PointCloud;
 pub use correspondence::{Correspondence, MatchedPoints};

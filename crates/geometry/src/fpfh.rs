@@ -1,0 +1,326 @@
+//! Fast Point Feature Histograms (Rusu et al., ICRA 2009), 33 bins, defined exactly as
+//! Open3D's `compute_fpfh_feature` so that results compare one to one.
+//!
+//! For every point the simplified histogram (SPFH) bins the three Darboux-frame angles
+//! (α, φ, θ, 11 bins each) of the pairs it forms with its neighbours; the FPFH adds to it the
+//! neighbours' SPFHs weighted by `1 / d²` (squared distance, as Open3D does), each 11-bin block
+//! normalised to sum 100.
+
+use nalgebra::{Point3, Vector3};
+use rayon::prelude::*;
+
+use crate::cloud::PointCloud;
+use crate::descriptors::Descriptors;
+use crate::error::{Error, Result};
+use crate::neighbors::KdTree3;
+use crate::ports::DescriptorExtractor;
+
+/// Bins per angle.
+const BINS: usize = 11;
+/// Descriptor dimension: three angles × 11 bins.
+pub const FPFH_DIM: usize = 3 * BINS;
+
+/// Parameters of FPFH: the neighbourhood is the `max_neighbors` nearest points within
+/// `radius_m`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FpfhConfig {
+    /// Feature radius, metres.
+    pub radius_m: f32,
+    /// Largest neighbourhood.
+    pub max_neighbors: usize,
+}
+
+impl FpfhConfig {
+    /// Open3D's registration recipe: radius 5 voxels, 100 neighbours.
+    pub fn for_voxel(voxel_m: f32) -> Self {
+        Self {
+            radius_m: 5.0 * voxel_m,
+            max_neighbors: 100,
+        }
+    }
+}
+
+/// FPFH descriptors of every point of `cloud`, which must carry normals.
+///
+/// # Errors
+/// [`Error::MissingAttribute`] without normals, [`Error::TooFewPoints`] for an empty cloud,
+/// [`Error::InvalidParameter`] for a non-positive radius or neighbour count.
+pub fn compute_fpfh(cloud: &PointCloud, config: &FpfhConfig) -> Result<Descriptors> {
+    if !(config.radius_m.is_finite() && config.radius_m > 0.0) || config.max_neighbors == 0 {
+        return Err(Error::InvalidParameter {
+            op: "compute_fpfh",
+            name: "radius_m / max_neighbors",
+            value: format!("{} / {}", config.radius_m, config.max_neighbors),
+            reason: "must be positive",
+        });
+    }
+    let normals = cloud.normals().ok_or(Error::MissingAttribute {
+        op: "compute_fpfh",
+        attribute: "normals",
+    })?;
+    let tree = KdTree3::new(cloud.positions())?;
+    let positions = cloud.positions();
+    // The neighbourhoods are needed twice (SPFH, then the weighted sum): search once.
+    let neighborhoods: Vec<Vec<(u32, f32)>> = positions
+        .par_iter()
+        .map(|p| {
+            tree.nearest_k_within(p, config.max_neighbors, config.radius_m)
+                .into_iter()
+                .map(|n| (n.index, n.distance_sq))
+                .collect()
+        })
+        .collect();
+
+    let spfh: Vec<[f32; FPFH_DIM]> = neighborhoods
+        .par_iter()
+        .enumerate()
+        .map(|(i, nbrs)| spfh_of(i, nbrs, positions, normals))
+        .collect();
+
+    let data: Vec<f32> = neighborhoods
+        .par_iter()
+        .enumerate()
+        .flat_map_iter(|(i, nbrs)| {
+            let mut feature = [0f32; FPFH_DIM];
+            let mut block_sum = [0f32; 3];
+            for &(k, d2) in nbrs {
+                if k as usize == i || d2 == 0.0 {
+                    continue;
+                }
+                let s = &spfh[k as usize];
+                for (j, f) in feature.iter_mut().enumerate() {
+                    let v = s[j] / d2;
+                    block_sum[j / BINS] += v;
+                    *f += v;
+                }
+            }
+            for (j, f) in feature.iter_mut().enumerate() {
+                let sum = block_sum[j / BINS];
+                if sum != 0.0 {
+                    *f *= 100.0 / sum;
+                }
+                *f += spfh[i][j];
+            }
+            feature
+        })
+        .collect();
+    Descriptors::new(FPFH_DIM, data)
+}
+
+fn spfh_of(
+    i: usize,
+    neighbors: &[(u32, f32)],
+    positions: &[Point3<f32>],
+    normals: &[Vector3<f32>],
+) -> [f32; FPFH_DIM] {
+    let mut h = [0f32; FPFH_DIM];
+    let others = neighbors.iter().filter(|(k, _)| *k as usize != i).count();
+    if others == 0 {
+        return h;
+    }
+    let increment = 100.0 / others as f32;
+    for &(k, _) in neighbors.iter().filter(|(k, _)| *k as usize != i) {
+        let k = k as usize;
+        let Some([alpha, phi, theta]) =
+            pair_features(&positions[i], &normals[i], &positions[k], &normals[k])
+        else {
+            // Coincident or degenerate pairs contribute to bin 0 in Open3D (features are 0).
+            h[bin(0.0, -std::f32::consts::PI, std::f32::consts::PI)] += increment;
+            h[BINS + bin(0.0, -1.0, 1.0)] += increment;
+            h[2 * BINS + bin(0.0, -1.0, 1.0)] += increment;
+            continue;
+        };
+        h[bin(alpha, -std::f32::consts::PI, std::f32::consts::PI)] += increment;
+        h[BINS + bin(phi, -1.0, 1.0)] += increment;
+        h[2 * BINS + bin(theta, -1.0, 1.0)] += increment;
+    }
+    h
+}
+
+fn bin(value: f32, lo: f32, hi: f32) -> usize {
+    let b = (BINS as f32 * (value - lo) / (hi - lo)).floor();
+    (b.max(0.0) as usize).min(BINS - 1)
+}
+
+/// The Darboux-frame features `(α, φ, θ)` of a point pair, with Open3D's choice of which
+/// point is the source (the one whose normal is closer to the connecting line); `None` for
+/// coincident points or a normal parallel to the connecting line.
+fn pair_features(
+    p1: &Point3<f32>,
+    n1: &Vector3<f32>,
+    p2: &Point3<f32>,
+    n2: &Vector3<f32>,
+) -> Option<[f32; 3]> {
+    let mut dp = p2 - p1;
+    let dist = dp.norm();
+    if dist == 0.0 {
+        return None;
+    }
+    let angle1 = n1.dot(&dp) / dist;
+    let angle2 = n2.dot(&dp) / dist;
+    let (ns, nt, phi) = if angle1.abs().acos() > angle2.abs().acos() {
+        dp = -dp;
+        (n2, n1, -angle2)
+    } else {
+        (n1, n2, angle1)
+    };
+    let v = dp.cross(ns);
+    let v_norm = v.norm();
+    if v_norm == 0.0 {
+        return None;
+    }
+    let v = v / v_norm;
+    let w = ns.cross(&v);
+    let theta = v.dot(nt);
+    let alpha = w.dot(nt).atan2(ns.dot(nt));
+    Some([alpha, phi, theta])
+}
+
+/// FPFH as a [`DescriptorExtractor`]: estimates nothing itself, so the cloud must already carry
+/// normals (the registration pipeline estimates them during preprocessing).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fpfh {
+    config: FpfhConfig,
+}
+
+impl Fpfh {
+    /// An extractor with these parameters.
+    pub fn new(config: FpfhConfig) -> Self {
+        Self { config }
+    }
+
+    /// Its parameters.
+    pub fn config(&self) -> &FpfhConfig {
+        &self.config
+    }
+}
+
+impl DescriptorExtractor for Fpfh {
+    type Error = Error;
+
+    fn name(&self) -> &str {
+        "fpfh"
+    }
+
+    fn describe(&self, cloud: &PointCloud) -> Result<Descriptors> {
+        compute_fpfh(cloud, &self.config)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::Isometry3;
+
+    use super::*;
+    use crate::normals::{NormalConfig, estimate_normals};
+
+    /// Points on a sphere and a plane, jittered so that no two neighbour distances tie (ties
+    /// make the 100-nearest set depend on rounding).
+    fn scene() -> PointCloud {
+        use rand::{Rng as _, SeedableRng as _};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut jitter = move || (rng.random::<f32>() - 0.5) * 0.004;
+        let mut pts = Vec::new();
+        for i in 0..25 {
+            for j in 0..50 {
+                let th = std::f32::consts::PI * (i as f32 + 0.5) / 25.0;
+                let ph = 2.0 * std::f32::consts::PI * j as f32 / 50.0;
+                let (th, ph) = (th + jitter(), ph + jitter());
+                pts.push(Point3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos()) * 0.3);
+            }
+        }
+        for i in 0..40 {
+            for j in 0..40 {
+                pts.push(Point3::new(
+                    i as f32 * 0.03 - 0.6 + jitter(),
+                    j as f32 * 0.03 - 0.6 + jitter(),
+                    -0.4,
+                ));
+            }
+        }
+        let c = PointCloud::new(pts);
+        let tree = KdTree3::new(c.positions()).unwrap();
+        let n = estimate_normals(&c, &tree, &NormalConfig::for_voxel(0.03)).unwrap();
+        c.with_normals(n).unwrap()
+    }
+
+    #[test]
+    fn blocks_sum_to_two_hundred() {
+        // SPFH blocks sum to 100 and the normalised neighbour sum adds 100 more.
+        let d = compute_fpfh(&scene(), &FpfhConfig::for_voxel(0.03)).unwrap();
+        assert_eq!(d.dim(), 33);
+        for i in (0..d.len()).step_by(97) {
+            for b in 0..3 {
+                let s: f32 = d.row(i)[b * 11..(b + 1) * 11].iter().sum();
+                assert!((s - 200.0).abs() < 1e-2, "point {i} block {b}: {s}");
+            }
+        }
+    }
+
+    #[test]
+    fn invariant_to_rigid_motion() {
+        let c = scene();
+        let t = Isometry3::new(Vector3::new(3.0, -1.0, 2.0), Vector3::new(0.4, 1.2, -0.7));
+        let cfg = FpfhConfig::for_voxel(0.03);
+        let a = compute_fpfh(&c, &cfg).unwrap();
+        let b = compute_fpfh(&c.transformed(&t), &cfg).unwrap();
+        // A pair feature within rounding of a bin edge may switch bins after the motion, and
+        // that SPFH change spreads to up to 100 neighbours' FPFH: small, local differences only.
+        let mut worst_relative = 0f32;
+        let mut total_l1 = 0f32;
+        for i in 0..a.len() {
+            let diff: f32 = a
+                .row(i)
+                .iter()
+                .zip(b.row(i))
+                .map(|(x, y)| (x - y) * (x - y))
+                .sum::<f32>()
+                .sqrt();
+            let norm: f32 = a.row(i).iter().map(|x| x * x).sum::<f32>().sqrt();
+            worst_relative = worst_relative.max(diff / norm);
+            total_l1 += a
+                .row(i)
+                .iter()
+                .zip(b.row(i))
+                .map(|(x, y)| (x - y).abs())
+                .sum::<f32>();
+        }
+        let mean_l1 = total_l1 / a.len() as f32;
+        assert!(
+            worst_relative < 0.05,
+            "worst relative change {worst_relative}"
+        );
+        assert!(
+            mean_l1 < 0.1,
+            "mean L1 change {mean_l1} (descriptors sum to 600)"
+        );
+    }
+
+    #[test]
+    fn plane_points_share_a_histogram_and_differ_from_sphere_points() {
+        let c = scene();
+        let d = compute_fpfh(&c, &FpfhConfig::for_voxel(0.03)).unwrap();
+        let dist = |a: &[f32], b: &[f32]| {
+            a.iter()
+                .zip(b)
+                .map(|(x, y)| (x - y) * (x - y))
+                .sum::<f32>()
+                .sqrt()
+        };
+        // Two plane points far from the sphere and the plane's edges, and a sphere point.
+        let plane_a = 1250 + 8 * 40 + 8;
+        let plane_b = 1250 + 9 * 40 + 7;
+        let sphere = 12 * 50 + 7;
+        assert!(dist(d.row(plane_a), d.row(plane_b)) < 1.0);
+        assert!(dist(d.row(plane_a), d.row(sphere)) > 20.0);
+    }
+
+    #[test]
+    fn needs_normals() {
+        let c = PointCloud::new(vec![Point3::origin(); 4]);
+        assert!(matches!(
+            compute_fpfh(&c, &FpfhConfig::for_voxel(0.1)),
+            Err(Error::MissingAttribute { .. })
+        ));
+    }
+}

@@ -1,0 +1,283 @@
+//! Nearest neighbours in descriptor space, with the mutual test of the paper's protocol.
+//!
+//! Exact search by blocked brute force: squared distances `‖a‖² + ‖b‖² − 2 a·b` for a block
+//! of source rows against all target rows come out of one matrix product (nalgebra's gemm),
+//! so 5000 × 5000 33-d descriptors take tens of milliseconds. A KD-tree degrades to near brute
+//! force at 32–33 dimensions, and brute force is exact by construction.
+
+use nalgebra::{DMatrix, DMatrixView};
+use rand::SeedableRng as _;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+use crate::correspondence::Correspondence;
+use crate::descriptors::Descriptors;
+use crate::error::{Error, Result};
+use crate::ports::FeatureMatcher;
+
+/// Source rows per block: a 256 × 5000 f32 distance block is 5 MB, cache-friendly enough and
+/// enough blocks to keep every core busy.
+const BLOCK_ROWS: usize = 256;
+
+/// Parameters of [`MutualMatcher`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MatcherConfig {
+    /// Match at most this many random points per cloud (`None`: all points).
+    pub max_points: Option<usize>,
+    /// Keep only mutual nearest neighbours (`true` in the paper's protocol).
+    pub mutual: bool,
+    /// Seed of the random subsets.
+    pub seed: u64,
+}
+
+impl MatcherConfig {
+    /// The paper's protocol (../shared/SPEC.md §4.1): 5000 random points per cloud, mutual
+    /// test.
+    pub fn paper(seed: u64) -> Self {
+        Self {
+            max_points: Some(5000),
+            mutual: true,
+            seed,
+        }
+    }
+}
+
+/// Nearest-neighbour matcher in descriptor space (any dimension).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MutualMatcher {
+    config: MatcherConfig,
+}
+
+impl MutualMatcher {
+    /// A matcher with these parameters.
+    pub fn new(config: MatcherConfig) -> Self {
+        Self { config }
+    }
+}
+
+impl FeatureMatcher for MutualMatcher {
+    type Error = Error;
+
+    fn match_features(&self, src: &Descriptors, tgt: &Descriptors) -> Result<Vec<Correspondence>> {
+        let mut rng = ChaCha8Rng::seed_from_u64(self.config.seed);
+        let src_ids = random_subset(src.len(), self.config.max_points, &mut rng)?;
+        let tgt_ids = random_subset(tgt.len(), self.config.max_points, &mut rng)?;
+        let a = src.select(&src_ids)?;
+        let b = tgt.select(&tgt_ids)?;
+        let nn = nearest_both_ways(&a, &b)?;
+        Ok(nn
+            .src_to_tgt
+            .iter()
+            .enumerate()
+            .filter(|&(i, &j)| !self.config.mutual || nn.tgt_to_src[j as usize] == i as u32)
+            .map(|(i, &j)| Correspondence {
+                src: src_ids[i],
+                tgt: tgt_ids[j as usize],
+            })
+            .collect())
+    }
+}
+
+/// Sorted random indices `< n`, at most `max` of them, without replacement.
+fn random_subset(n: usize, max: Option<usize>, rng: &mut ChaCha8Rng) -> Result<Vec<u32>> {
+    if u32::try_from(n).is_err() {
+        return Err(Error::InvalidParameter {
+            op: "match_features",
+            name: "descriptors",
+            value: n.to_string(),
+            reason: "more than u32::MAX rows",
+        });
+    }
+    let mut ids: Vec<u32> = match max {
+        Some(m) if m < n => rand::seq::index::sample(rng, n, m)
+            .into_iter()
+            .map(|i| i as u32)
+            .collect(),
+        _ => (0..n as u32).collect(),
+    };
+    ids.sort_unstable();
+    Ok(ids)
+}
+
+/// A candidate nearest neighbour: (squared distance, index).
+type Best = (f32, u32);
+
+/// Nearest neighbours in both directions (indices into `a` and `b`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BothWays {
+    /// For every row of `a`, its nearest row of `b`.
+    pub src_to_tgt: Vec<u32>,
+    /// For every row of `b`, its nearest row of `a`.
+    pub tgt_to_src: Vec<u32>,
+}
+
+/// Exact nearest neighbours from `a` to `b` and from `b` to `a`; ties go to the lower index.
+///
+/// # Errors
+/// [`Error::LengthMismatch`] if the dimensions differ, [`Error::TooFewPoints`] if either side
+/// is empty.
+pub fn nearest_both_ways(a: &Descriptors, b: &Descriptors) -> Result<BothWays> {
+    if a.dim() != b.dim() {
+        return Err(Error::LengthMismatch {
+            op: "nearest_both_ways",
+            what: "descriptor dimension",
+            got: b.dim(),
+            expected: a.dim(),
+        });
+    }
+    if a.is_empty() || b.is_empty() {
+        return Err(Error::TooFewPoints {
+            op: "nearest_both_ways",
+            needed: 1,
+            got: a.len().min(b.len()),
+        });
+    }
+    let (n, dim) = (b.len(), b.dim());
+    let sq_norms = |d: &Descriptors| -> Vec<f32> {
+        (0..d.len())
+            .map(|i| d.row(i).iter().map(|v| v * v).sum())
+            .collect()
+    };
+    let (na, nb) = (sq_norms(a), sq_norms(b));
+    // Row-major n × dim is column-major dim × n: the transpose comes for free.
+    let bt = DMatrixView::from_slice(b.as_slice(), dim, n);
+
+    let blocks: Vec<(Vec<u32>, Vec<Best>)> = (0..a.len())
+        .step_by(BLOCK_ROWS)
+        .collect::<Vec<_>>()
+        .into_par_iter()
+        .map(|start| {
+            let rows = BLOCK_ROWS.min(a.len() - start);
+            let block = DMatrix::from_row_slice(
+                rows,
+                dim,
+                &a.as_slice()[start * dim..(start + rows) * dim],
+            );
+            let dots = block * bt; // rows × n, column-major
+            let mut row_best = vec![(f32::INFINITY, 0u32); rows];
+            let mut col_best = vec![(f32::INFINITY, 0u32); n];
+            for (j, col) in dots.column_iter().enumerate() {
+                for (r, &dot) in col.iter().enumerate() {
+                    let d = na[start + r] + nb[j] - 2.0 * dot;
+                    if d < row_best[r].0 {
+                        row_best[r] = (d, j as u32);
+                    }
+                    if d < col_best[j].0 {
+                        col_best[j] = (d, (start + r) as u32);
+                    }
+                }
+            }
+            (row_best.into_iter().map(|(_, j)| j).collect(), col_best)
+        })
+        .collect();
+
+    let mut src_to_tgt = Vec::with_capacity(a.len());
+    let mut best = vec![(f32::INFINITY, 0u32); n];
+    // Blocks come in ascending row order, so a strict `<` keeps the lowest index on ties.
+    for (rows, cols) in blocks {
+        src_to_tgt.extend(rows);
+        for (b, c) in best.iter_mut().zip(cols) {
+            if c.0 < b.0 {
+                *b = c;
+            }
+        }
+    }
+    Ok(BothWays {
+        src_to_tgt,
+        tgt_to_src: best.into_iter().map(|(_, i)| i).collect(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::Rng as _;
+
+    use super::*;
+
+    fn random_descriptors(n: usize, dim: usize, seed: u64) -> Descriptors {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        Descriptors::new(dim, (0..n * dim).map(|_| rng.random::<f32>()).collect()).unwrap()
+    }
+
+    fn sq_dist(a: &[f32], b: &[f32]) -> f32 {
+        a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+    }
+
+    #[test]
+    fn agrees_with_direct_distances() {
+        let a = random_descriptors(700, 33, 1);
+        let b = random_descriptors(500, 33, 2);
+        let nn = nearest_both_ways(&a, &b).unwrap();
+        for i in 0..a.len() {
+            let best = (0..b.len())
+                .map(|j| sq_dist(a.row(i), b.row(j)))
+                .fold(f32::INFINITY, f32::min);
+            let got = sq_dist(a.row(i), b.row(nn.src_to_tgt[i] as usize));
+            assert!(
+                got - best <= 1e-4 * best.max(1.0),
+                "row {i}: {got} vs {best}"
+            );
+        }
+        for j in 0..b.len() {
+            let best = (0..a.len())
+                .map(|i| sq_dist(a.row(i), b.row(j)))
+                .fold(f32::INFINITY, f32::min);
+            let got = sq_dist(a.row(nn.tgt_to_src[j] as usize), b.row(j));
+            assert!(
+                got - best <= 1e-4 * best.max(1.0),
+                "col {j}: {got} vs {best}"
+            );
+        }
+    }
+
+    #[test]
+    fn mutual_matches_recover_a_permutation() {
+        // Target = source rows shuffled plus small noise: every mutual match is the true one.
+        let a = random_descriptors(1000, 32, 3);
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let perm = rand::seq::index::sample(&mut rng, 1000, 1000).into_vec();
+        let data: Vec<f32> = perm
+            .iter()
+            .flat_map(|&p| a.row(p).iter().map(|v| v + 1e-4).collect::<Vec<_>>())
+            .collect();
+        let b = Descriptors::new(32, data).unwrap();
+        let m = MutualMatcher::new(MatcherConfig {
+            max_points: None,
+            mutual: true,
+            seed: 0,
+        });
+        let c = m.match_features(&a, &b).unwrap();
+        assert_eq!(c.len(), 1000);
+        assert!(c.iter().all(|c| perm[c.tgt as usize] == c.src as usize));
+    }
+
+    #[test]
+    fn subsamples_and_is_seeded() {
+        let a = random_descriptors(3000, 8, 5);
+        let b = random_descriptors(3000, 8, 6);
+        let m = MutualMatcher::new(MatcherConfig {
+            max_points: Some(1000),
+            mutual: false,
+            seed: 9,
+        });
+        let c1 = m.match_features(&a, &b).unwrap();
+        assert_eq!(c1.len(), 1000);
+        assert_eq!(c1, m.match_features(&a, &b).unwrap());
+        let mutual = MutualMatcher::new(MatcherConfig {
+            mutual: true,
+            ..MatcherConfig::paper(9)
+        });
+        assert!(mutual.match_features(&a, &b).unwrap().len() < 3000);
+    }
+
+    #[test]
+    fn rejects_mismatched_or_empty_descriptors() {
+        let m = MutualMatcher::new(MatcherConfig::paper(0));
+        let a = random_descriptors(10, 8, 1);
+        assert!(m.match_features(&a, &random_descriptors(10, 9, 1)).is_err());
+        assert!(
+            m.match_features(&a, &Descriptors::new(8, vec![]).unwrap())
+                .is_err()
+        );
+    }
+}
