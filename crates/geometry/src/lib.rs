@@ -24,6 +24,7 @@ pub mod matcher;
 pub mod neighbors;
 pub mod normals;
 pub mod ports;
+pub mod synthetic;
 pub mod transform;
 pub mod voxel;
 

@@ -1,0 +1,408 @@
+//! Procedural indoor scenes and a simulated depth sensor: registration problems with exactly
+//! known poses and no data download (the `demo`, tests and benchmarks).
+//!
+//! A scene is a room (the inside of an axis-aligned box: floor, ceiling, four walls) furnished
+//! with boxes rotated about the vertical axis and vertical cylinders. The sensor is a pinhole
+//! depth camera (camera frame: x right, y down, z forward) that casts one ray per pixel and
+//! keeps the nearest hit, with Gaussian range noise.
+
+use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use rand::{Rng as _, SeedableRng as _};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+use crate::cloud::PointCloud;
+use crate::error::{Error, Result};
+
+/// A box standing on the floor, rotated by `yaw_rad` about the vertical (z) axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SceneBox {
+    /// Centre of the box, metres (world frame, z up).
+    pub center: Point3<f64>,
+    /// Half extents along the box's own axes, metres.
+    pub half_extents_m: Vector3<f64>,
+    /// Rotation about z, radians.
+    pub yaw_rad: f64,
+}
+
+/// A vertical cylinder standing on `base_z_m`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SceneCylinder {
+    /// Axis position (x, y), metres.
+    pub axis_xy: [f64; 2],
+    /// Radius, metres.
+    pub radius_m: f64,
+    /// Bottom and top heights, metres.
+    pub z_range_m: [f64; 2],
+}
+
+/// A furnished room, z up.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IndoorScene {
+    /// Room size along x, y, z, metres; the room spans `[0, size]` on each axis.
+    pub room_size_m: Vector3<f64>,
+    /// Furniture boxes.
+    pub boxes: Vec<SceneBox>,
+    /// Pillars and bins.
+    pub cylinders: Vec<SceneCylinder>,
+}
+
+impl IndoorScene {
+    /// A random room of 5–7 m × 4–6 m × 2.6–3 m with 6–9 boxes and 2–4 cylinders, from `seed`.
+    pub fn random(seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let room = Vector3::new(
+            rng.random_range(5.0..7.0),
+            rng.random_range(4.0..6.0),
+            rng.random_range(2.6..3.0),
+        );
+        let boxes = (0..rng.random_range(6..10))
+            .map(|_| {
+                let half = Vector3::new(
+                    rng.random_range(0.15..0.7),
+                    rng.random_range(0.15..0.6),
+                    rng.random_range(0.1..0.9),
+                );
+                SceneBox {
+                    center: Point3::new(
+                        rng.random_range(0.8..room.x - 0.8),
+                        rng.random_range(0.8..room.y - 0.8),
+                        half.z,
+                    ),
+                    half_extents_m: half,
+                    yaw_rad: rng.random_range(0.0..std::f64::consts::PI),
+                }
+            })
+            .collect();
+        let cylinders = (0..rng.random_range(2..5))
+            .map(|_| SceneCylinder {
+                axis_xy: [
+                    rng.random_range(0.6..room.x - 0.6),
+                    rng.random_range(0.6..room.y - 0.6),
+                ],
+                radius_m: rng.random_range(0.08..0.3),
+                z_range_m: [0.0, rng.random_range(0.5..room.z)],
+            })
+            .collect();
+        Self {
+            room_size_m: room,
+            boxes,
+            cylinders,
+        }
+    }
+
+    /// Distance along the unit ray `(origin, dir)` to the nearest surface, if any.
+    fn cast(&self, origin: &Point3<f64>, dir: &Vector3<f64>) -> Option<f64> {
+        let mut best = room_interior_hit(&self.room_size_m, origin, dir);
+        for b in &self.boxes {
+            best = nearer(best, box_hit(b, origin, dir));
+        }
+        for c in &self.cylinders {
+            best = nearer(best, cylinder_hit(c, origin, dir));
+        }
+        best
+    }
+}
+
+fn nearer(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+    match (a, b) {
+        (Some(x), Some(y)) => Some(x.min(y)),
+        (x, None) => x,
+        (None, y) => y,
+    }
+}
+
+const EPS: f64 = 1e-9;
+
+fn room_interior_hit(size: &Vector3<f64>, o: &Point3<f64>, d: &Vector3<f64>) -> Option<f64> {
+    // From inside, the ray leaves through the nearest wall it heads for.
+    (0..3)
+        .filter_map(|a| {
+            if d[a].abs() < EPS {
+                None
+            } else {
+                let wall = if d[a] > 0.0 { size[a] } else { 0.0 };
+                Some((wall - o[a]) / d[a])
+            }
+        })
+        .filter(|t| *t > EPS)
+        .reduce(f64::min)
+}
+
+fn box_hit(b: &SceneBox, o: &Point3<f64>, d: &Vector3<f64>) -> Option<f64> {
+    // Slab test in the box's frame.
+    let r = Rotation3::from_axis_angle(&Vector3::z_axis(), -b.yaw_rad);
+    let lo = r * (o - b.center);
+    let ld = r * d;
+    let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
+    for a in 0..3 {
+        let h = b.half_extents_m[a];
+        if ld[a].abs() < EPS {
+            if lo[a].abs() > h {
+                return None;
+            }
+        } else {
+            let (ta, tb) = ((-h - lo[a]) / ld[a], (h - lo[a]) / ld[a]);
+            t0 = t0.max(ta.min(tb));
+            t1 = t1.min(ta.max(tb));
+        }
+    }
+    (t0 <= t1 && t0 > EPS).then_some(t0)
+}
+
+fn cylinder_hit(c: &SceneCylinder, o: &Point3<f64>, d: &Vector3<f64>) -> Option<f64> {
+    let (px, py) = (o.x - c.axis_xy[0], o.y - c.axis_xy[1]);
+    let a = d.x * d.x + d.y * d.y;
+    let inside_z = |t: f64| {
+        let z = o.z + t * d.z;
+        z >= c.z_range_m[0] && z <= c.z_range_m[1]
+    };
+    let mut best = None;
+    if a > EPS {
+        let b = 2.0 * (px * d.x + py * d.y);
+        let cc = px * px + py * py - c.radius_m * c.radius_m;
+        let disc = b * b - 4.0 * a * cc;
+        if disc >= 0.0 {
+            let t = (-b - disc.sqrt()) / (2.0 * a);
+            if t > EPS && inside_z(t) {
+                best = Some(t);
+            }
+        }
+    }
+    // The top cap.
+    if d.z.abs() > EPS {
+        let t = (c.z_range_m[1] - o.z) / d.z;
+        let (x, y) = (px + t * d.x, py + t * d.y);
+        if t > EPS && x * x + y * y <= c.radius_m * c.radius_m {
+            best = nearer(best, Some(t));
+        }
+    }
+    best
+}
+
+/// A pinhole depth camera.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DepthCamera {
+    /// Image width and height, pixels.
+    pub resolution: [u32; 2],
+    /// Horizontal field of view, degrees.
+    pub horizontal_fov_deg: f64,
+    /// Ranges beyond this are not measured, metres.
+    pub max_range_m: f64,
+    /// Standard deviation of the range noise, metres.
+    pub range_noise_m: f64,
+}
+
+impl DepthCamera {
+    /// A Kinect-like sensor: 320 × 240, 60° field of view, 6 m range, 3 mm noise.
+    pub fn kinect_like() -> Self {
+        Self {
+            resolution: [320, 240],
+            horizontal_fov_deg: 60.0,
+            max_range_m: 6.0,
+            range_noise_m: 0.003,
+        }
+    }
+
+    /// Scans `scene` from `t_world_from_camera`; points are returned in the camera frame.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for a zero resolution or a field of view outside (0, 180);
+    /// [`Error::TooFewPoints`] if nothing is in view.
+    pub fn scan(
+        &self,
+        scene: &IndoorScene,
+        t_world_from_camera: &Isometry3<f64>,
+        seed: u64,
+    ) -> Result<PointCloud> {
+        let [w, h] = self.resolution;
+        if w == 0 || h == 0 || !(self.horizontal_fov_deg > 0.0 && self.horizontal_fov_deg < 180.0) {
+            return Err(Error::InvalidParameter {
+                op: "DepthCamera::scan",
+                name: "resolution / horizontal_fov_deg",
+                value: format!("{w}x{h} / {}", self.horizontal_fov_deg),
+                reason: "resolution must be positive and the field of view within (0, 180)",
+            });
+        }
+        let f = f64::from(w) / 2.0 / (self.horizontal_fov_deg.to_radians() / 2.0).tan();
+        let (cx, cy) = (f64::from(w) / 2.0, f64::from(h) / 2.0);
+        let origin = Point3::from(t_world_from_camera.translation.vector);
+        let points: Vec<Point3<f32>> = (0..h)
+            .into_par_iter()
+            .flat_map_iter(|v| {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (u64::from(v) << 32));
+                (0..w)
+                    .filter_map(|u| {
+                        let ray_cam = Vector3::new(
+                            (f64::from(u) + 0.5 - cx) / f,
+                            (f64::from(v) + 0.5 - cy) / f,
+                            1.0,
+                        )
+                        .normalize();
+                        let ray_world = t_world_from_camera.rotation * ray_cam;
+                        let t = scene.cast(&origin, &ray_world)?;
+                        if t > self.max_range_m {
+                            return None;
+                        }
+                        let noisy = t + self.range_noise_m * standard_normal(&mut rng);
+                        Some((ray_cam * noisy).cast::<f32>().into())
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        if points.is_empty() {
+            return Err(Error::TooFewPoints {
+                op: "DepthCamera::scan",
+                needed: 1,
+                got: 0,
+            });
+        }
+        Ok(PointCloud::new(points))
+    }
+}
+
+/// A standard normal sample (Box–Muller).
+fn standard_normal(rng: &mut ChaCha8Rng) -> f64 {
+    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+}
+
+/// The camera pose at `eye` looking at `target`, with the image's y axis pointing down
+/// (world z up).
+pub fn look_at(eye: Point3<f64>, target: Point3<f64>) -> Isometry3<f64> {
+    let z = (target - eye).normalize();
+    let x = z
+        .cross(&Vector3::z())
+        .try_normalize(1e-9)
+        .unwrap_or_else(Vector3::x);
+    let y = z.cross(&x);
+    let r = Rotation3::from_basis_unchecked(&[x, y, z]);
+    Isometry3::from_parts(
+        Translation3::from(eye.coords),
+        UnitQuaternion::from_rotation_matrix(&r),
+    )
+}
+
+/// A uniformly random rotation (Shoemake's method) from `rng`.
+pub fn random_rotation(rng: &mut ChaCha8Rng) -> UnitQuaternion<f64> {
+    let (u1, u2, u3): (f64, f64, f64) = (rng.random(), rng.random(), rng.random());
+    let tau = 2.0 * std::f64::consts::PI;
+    let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
+    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        b * (tau * u3).cos(),
+        a * (tau * u2).sin(),
+        a * (tau * u2).cos(),
+        b * (tau * u3).sin(),
+    ))
+}
+
+/// A registration problem made by scanning one scene from two poses.
+#[derive(Debug, Clone)]
+pub struct ScanPair {
+    /// The first scan, in its (rotated) sensor frame.
+    pub src: PointCloud,
+    /// The second scan, in its sensor frame.
+    pub tgt: PointCloud,
+    /// The exact transform from the source frame to the target frame.
+    pub t_tgt_from_src: Isometry3<f64>,
+}
+
+/// Two overlapping scans of [`IndoorScene::random`]`(seed)` from nearby viewpoints looking at
+/// the same corner, the source additionally rotated by a random rotation of at least 90°, as
+/// the `demo` registers.
+///
+/// # Errors
+/// If a scan sees nothing (cannot happen for the scenes [`IndoorScene::random`] makes).
+pub fn demo_pair(seed: u64) -> Result<ScanPair> {
+    let scene = IndoorScene::random(seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(1));
+    let room = scene.room_size_m;
+    let target = Point3::new(room.x * 0.5, room.y * 0.5, 0.8);
+    let eye_a = Point3::new(room.x * 0.15, room.y * 0.2, 1.6);
+    let eye_b = Point3::new(room.x * 0.35, room.y * 0.12, 1.4);
+    let t_world_from_a = look_at(eye_a, target);
+    let t_world_from_b = look_at(eye_b, target + Vector3::new(0.6, 0.4, 0.0));
+    let camera = DepthCamera::kinect_like();
+    let scan_a = camera.scan(&scene, &t_world_from_a, seed ^ 0xa)?;
+    let tgt = camera.scan(&scene, &t_world_from_b, seed ^ 0xb)?;
+    let spin = loop {
+        let q = random_rotation(&mut rng);
+        if q.angle() >= std::f64::consts::FRAC_PI_2 {
+            break q;
+        }
+    };
+    let t_src_from_a = Isometry3::from_parts(Translation3::identity(), spin);
+    let src = scan_a.transformed(&t_src_from_a);
+    let t_tgt_from_src = t_world_from_b.inverse() * t_world_from_a * t_src_from_a.inverse();
+    Ok(ScanPair {
+        src,
+        tgt,
+        t_tgt_from_src,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::neighbors::KdTree3;
+
+    #[test]
+    fn scans_lie_on_the_scene_and_overlap() {
+        let pair = demo_pair(7).unwrap();
+        assert!(pair.src.len() > 40_000 && pair.tgt.len() > 40_000);
+        // Under the true pose, most source points have a target point within 3 cm.
+        let moved = pair.src.transformed(&pair.t_tgt_from_src);
+        let tree = KdTree3::new(pair.tgt.positions()).unwrap();
+        let close = moved
+            .positions()
+            .iter()
+            .filter(|p| tree.nearest(p).distance_sq < 0.03 * 0.03)
+            .count();
+        let overlap = close as f64 / moved.len() as f64;
+        assert!(overlap > 0.3 && overlap < 0.95, "overlap {overlap}");
+        // The extra spin makes the identity a bad guess.
+        let a = pair.t_tgt_from_src.rotation.angle().to_degrees();
+        assert!(a > 30.0, "relative rotation {a}°");
+    }
+
+    #[test]
+    fn ray_hits_the_right_surface() {
+        let scene = IndoorScene {
+            room_size_m: Vector3::new(4.0, 4.0, 3.0),
+            boxes: vec![],
+            cylinders: vec![],
+        };
+        let t = scene
+            .cast(&Point3::new(1.0, 2.0, 1.0), &-Vector3::z())
+            .unwrap();
+        assert!((t - 1.0).abs() < 1e-12);
+        let with_box = IndoorScene {
+            boxes: vec![SceneBox {
+                center: Point3::new(3.0, 2.0, 0.5),
+                half_extents_m: Vector3::new(0.5, 0.5, 0.5),
+                yaw_rad: 0.0,
+            }],
+            ..scene
+        };
+        let t = with_box
+            .cast(&Point3::new(1.0, 2.0, 0.5), &Vector3::x())
+            .unwrap();
+        assert!((t - 1.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn seeded_and_rejects_bad_camera() {
+        let a = demo_pair(3).unwrap();
+        let b = demo_pair(3).unwrap();
+        assert_eq!(a.src, b.src);
+        let bad = DepthCamera {
+            resolution: [0, 10],
+            ..DepthCamera::kinect_like()
+        };
+        assert!(
+            bad.scan(&IndoorScene::random(1), &Isometry3::identity(), 0)
+                .is_err()
+        );
+    }
+}
