@@ -1,3 +1,55 @@
-//! `cargo xtask`: msreg's command-line interface and project tasks.
+//! `cargo xtask <command>`: msreg's command-line interface.
+//!
+//! Exit status: 0 on success, 1 when the estimator found no valid transform (or the demo
+//! missed its accuracy bar), 2 on bad input or usage, with the reason on stderr.
+#![allow(clippy::print_stdout, clippy::print_stderr, reason = "a CLI reports on stdout and stderr")]
 
-fn main() {}
+mod commands;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// msreg: point-cloud registration with learned multi-scale descriptors.
+#[derive(Debug, Parser)]
+#[command(name = "cargo xtask", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Register two point clouds (PLY, PCD, XYZ/TXT/CSV, VTK, OFF/OBJ meshes).
+    Register(commands::register::RegisterArgs),
+    /// Register an embedded synthetic scan pair (and the real 3DMatch pair when
+    /// ../shared/data exists), print the errors and write the clouds to target/demo/.
+    Demo(commands::demo::DemoArgs),
+    /// Benchmarks against peer implementations, side by side in one run.
+    Bench(commands::bench::BenchArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let quiet = matches!(&cli.command, Command::Register(a) if a.json);
+    init_logging(quiet);
+    let result = match cli.command {
+        Command::Register(args) => commands::register::run(&args),
+        Command::Demo(args) => commands::demo::run(&args),
+        Command::Bench(args) => commands::bench::run(&args),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn init_logging(quiet: bool) {
+    let default = if quiet { "warn" } else { "info" };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).init();
+}

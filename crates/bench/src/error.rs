@@ -1,0 +1,33 @@
+//! The crate's one error type.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong in `msreg-bench`.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A file could not be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// A benchmark file does not follow its format.
+    #[error("{path}:{line}: {message}")]
+    Parse {
+        /// The file (or the name given for in-memory text).
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A geometric value is invalid (e.g. a matrix that is not a rigid transform).
+    #[error(transparent)]
+    Geometry(#[from] msreg_geometry::Error),
+}
+
+/// `Result` with this crate's [`Error`].
+pub type Result<T, E = Error> = std::result::Result<T, E>;

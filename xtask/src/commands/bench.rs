@@ -1,0 +1,218 @@
+//! `cargo xtask bench classical`: our classical pipeline's stages against Open3D's, side by
+//! side in one run on 3DMatch redkitchen fragment 1 → 0 at 5 cm.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode};
+use std::time::Instant;
+
+use anyhow::Context as _;
+use clap::{Args, Subcommand};
+use msreg_bench::gt_log::read_gt_log;
+use msreg_geometry::fpfh::{FpfhConfig, compute_fpfh};
+use msreg_geometry::io::read_cloud;
+use msreg_geometry::matcher::{MatcherConfig, MutualMatcher};
+use msreg_geometry::ports::{FeatureMatcher as _, Refiner as _, RobustEstimator as _};
+use msreg_geometry::transform::{matrix_rows, rotation_error_deg, translation_error_m};
+use msreg_geometry::{MatchedPoints, PointCloud};
+use msreg_robust::{Icp, IcpConfig, IcpMethod, Ransac, RansacConfig};
+use serde_json::json;
+use xtask::pipeline::downsample_with_normals;
+
+/// Arguments of `bench`.
+#[derive(Debug, Args)]
+pub(crate) struct BenchArgs {
+    #[command(subcommand)]
+    suite: Suite,
+}
+
+#[derive(Debug, Subcommand)]
+enum Suite {
+    /// Voxel + normals + FPFH, RANSAC and ICP against Open3D on redkitchen 1 → 0.
+    Classical(ClassicalArgs),
+}
+
+#[derive(Debug, Args)]
+struct ClassicalArgs {
+    /// Threads for our side (rayon) and the peer's (OpenMP).
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// Repetitions; the median time of each stage is reported.
+    #[arg(long, default_value_t = 5)]
+    repeats: usize,
+    /// FPFH voxel, metres.
+    #[arg(long, default_value_t = 0.05)]
+    voxel: f32,
+    /// Skip the Open3D side (python3 with open3d is needed for it).
+    #[arg(long)]
+    no_peer: bool,
+}
+
+pub(crate) fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
+    match &args.suite {
+        Suite::Classical(a) => classical(a),
+    }
+}
+
+fn classical(args: &ClassicalArgs) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(args.repeats > 0 && args.threads > 0, "--repeats and --threads must be positive");
+    let root = super::project_root();
+    let scene = root.join("../shared/data/3dmatch/7-scenes-redkitchen");
+    let (src_path, tgt_path) = (scene.join("cloud_bin_1.ply"), scene.join("cloud_bin_0.ply"));
+    let gt = read_gt_log(&scene.join("gt.log"))?
+        .into_iter()
+        .find(|p| p.i == 0 && p.j == 1)
+        .context("gt.log has no record 0 1")?
+        .t_i_from_j;
+    let src = read_cloud(&src_path)?;
+    let tgt = read_cloud(&tgt_path)?;
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(args.threads).build()?;
+    let runs: Vec<Run> = pool.install(|| {
+        (0..args.repeats).map(|k| run_ours(&src, &tgt, &gt, args.voxel, k as u64)).collect()
+    })?;
+    let median = |f: fn(&Run) -> f64| {
+        let mut v: Vec<f64> = runs.iter().map(f).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let ours = json!({
+        "threads": args.threads,
+        "n_src_down": runs[0].n_src, "n_tgt_down": runs[0].n_tgt,
+        "preprocess_s": median(|r| r.preprocess_s),
+        "match_s": median(|r| r.match_s),
+        "ransac_s": median(|r| r.ransac_s),
+        "match_plus_ransac_s": median(|r| r.match_s + r.ransac_s),
+        "icp_s": median(|r| r.icp_s),
+        "ransac_rre_deg": runs.iter().map(|r| r.ransac_rre_deg).collect::<Vec<_>>(),
+        "ransac_rte_m": runs.iter().map(|r| r.ransac_rte_m).collect::<Vec<_>>(),
+        "icp_rre_deg": runs.iter().map(|r| r.icp_rre_deg).collect::<Vec<_>>(),
+        "icp_rte_m": runs.iter().map(|r| r.icp_rte_m).collect::<Vec<_>>(),
+    });
+    let peer = if args.no_peer {
+        serde_json::Value::Null
+    } else {
+        run_peer(&root, &src_path, &tgt_path, &gt, args)?
+    };
+    let ratio = |peer_key: &str, our_key: &str| {
+        match (peer[peer_key].as_f64(), ours[our_key].as_f64()) {
+            (Some(p), Some(o)) if o > 0.0 => json!(p / o),
+            _ => serde_json::Value::Null,
+        }
+    };
+    let report = json!({
+        "input": "3DMatch 7-scenes-redkitchen cloud_bin_1 -> cloud_bin_0",
+        "fpfh_voxel_m": args.voxel,
+        "uptime": uptime(),
+        "ours": ours,
+        "peer": peer,
+        "speedup_vs_peer": {
+            "preprocess": ratio("preprocess_s", "preprocess_s"),
+            "ransac_incl_matching": ratio("ransac_s", "match_plus_ransac_s"),
+            "icp": ratio("icp_s", "icp_s"),
+        },
+    });
+    println!("{}", serde_json::to_string_pretty(&report)?);
+    Ok(ExitCode::SUCCESS)
+}
+
+struct Run {
+    n_src: usize,
+    n_tgt: usize,
+    preprocess_s: f64,
+    match_s: f64,
+    ransac_s: f64,
+    icp_s: f64,
+    ransac_rre_deg: f64,
+    ransac_rte_m: f64,
+    icp_rre_deg: f64,
+    icp_rte_m: f64,
+}
+
+/// One run with Open3D's recipe: normals from 2 voxels, FPFH from 5, RANSAC inliers within
+/// 1.5 voxels, ICP within 0.4 voxels on the same downsampled clouds.
+fn run_ours(
+    src: &PointCloud,
+    tgt: &PointCloud,
+    gt: &nalgebra::Isometry3<f64>,
+    voxel_m: f32,
+    seed: u64,
+) -> anyhow::Result<Run> {
+    let clock = Instant::now();
+    let fpfh = FpfhConfig::for_voxel(voxel_m);
+    let prepare = |c: &PointCloud| -> anyhow::Result<(PointCloud, msreg_geometry::Descriptors)> {
+        let down = downsample_with_normals(c, voxel_m, 2.0 * voxel_m)?;
+        let d = compute_fpfh(&down, &fpfh)?;
+        Ok((down, d))
+    };
+    let (a, b) = rayon::join(|| prepare(src), || prepare(tgt));
+    let ((src_down, src_f), (tgt_down, tgt_f)) = (a?, b?);
+    let preprocess_s = clock.elapsed().as_secs_f64();
+
+    let clock = Instant::now();
+    let matcher = MutualMatcher::new(MatcherConfig { max_points: None, mutual: true, seed });
+    let correspondences = matcher.match_features(&src_f, &tgt_f)?;
+    let matches = MatchedPoints::from_correspondences(&src_down, &tgt_down, &correspondences)?;
+    let match_s = clock.elapsed().as_secs_f64();
+
+    let clock = Instant::now();
+    let ransac = Ransac::new(RansacConfig { seed, ..RansacConfig::open3d(1.5 * f64::from(voxel_m)) })?;
+    let estimate = ransac.estimate(&matches)?;
+    let ransac_s = clock.elapsed().as_secs_f64();
+
+    let clock = Instant::now();
+    let icp = Icp::new(IcpConfig {
+        method: IcpMethod::PointToPlane,
+        ..IcpConfig::open3d(0.4 * f64::from(voxel_m))
+    })?;
+    let refined = icp.refine(&src_down, &tgt_down, &estimate.t_tgt_from_src)?;
+    let icp_s = clock.elapsed().as_secs_f64();
+    tracing::debug!(t = ?matrix_rows(&refined.t_tgt_from_src), "refined");
+    Ok(Run {
+        n_src: src_down.len(),
+        n_tgt: tgt_down.len(),
+        preprocess_s,
+        match_s,
+        ransac_s,
+        icp_s,
+        ransac_rre_deg: rotation_error_deg(&estimate.t_tgt_from_src, gt),
+        ransac_rte_m: translation_error_m(&estimate.t_tgt_from_src, gt),
+        icp_rre_deg: rotation_error_deg(&refined.t_tgt_from_src, gt),
+        icp_rte_m: translation_error_m(&refined.t_tgt_from_src, gt),
+    })
+}
+
+fn run_peer(
+    root: &Path,
+    src: &Path,
+    tgt: &Path,
+    gt: &nalgebra::Isometry3<f64>,
+    args: &ClassicalArgs,
+) -> anyhow::Result<serde_json::Value> {
+    let gt_file: PathBuf = root.join("target/bench_gt_0_from_1.txt");
+    let rows = matrix_rows(gt);
+    let text: String = rows
+        .iter()
+        .map(|r| r.iter().map(|v| format!("{v:.12e}")).collect::<Vec<_>>().join(" ") + "\n")
+        .collect();
+    std::fs::write(&gt_file, text).with_context(|| format!("writing {}", gt_file.display()))?;
+    let output = Command::new("python3")
+        .arg(root.join("bench/peers/open3d_classical.py"))
+        .args(["--src".as_ref(), src.as_os_str(), "--tgt".as_ref(), tgt.as_os_str()])
+        .args(["--gt".as_ref(), gt_file.as_os_str()])
+        .args(["--voxel", &args.voxel.to_string(), "--repeats", &args.repeats.to_string()])
+        .env("OMP_NUM_THREADS", args.threads.to_string())
+        .output()
+        .context("running python3 bench/peers/open3d_classical.py (pip install open3d)")?;
+    anyhow::ensure!(
+        output.status.success(),
+        "the Open3D peer failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    Ok(serde_json::from_slice(&output.stdout).context("parsing the peer's JSON")?)
+}
+
+fn uptime() -> String {
+    Command::new("uptime")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_default()
+}

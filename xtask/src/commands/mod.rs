@@ -1,0 +1,12 @@
+//! One module per command.
+
+use std::path::{Path, PathBuf};
+
+pub(crate) mod bench;
+pub(crate) mod demo;
+pub(crate) mod register;
+
+/// The repository root: xtask lives one level below it.
+pub(crate) fn project_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+}

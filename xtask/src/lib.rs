@@ -1,0 +1,7 @@
+//! # xtask
+//!
+//! msreg's composition root: it wires the adapters of the other crates into the registration
+//! pipeline ([`pipeline`]) and exposes it as the user's CLI (`cargo xtask <command>`, in
+//! `main.rs`). Only this crate uses `anyhow`.
+
+pub mod pipeline;

@@ -1,0 +1,63 @@
+//! The classical pipeline's parameters, all derived from one base voxel size.
+
+/// Parameters of the FPFH + RANSAC + ICP pipeline.
+///
+/// `base_voxel_m` is the data's base resolution (the learned descriptor's finest grid: 2.5 cm
+/// for 3DMatch, about 2 mm for the bunny). FPFH works on a coarser grid, `fpfh_voxel_m =
+/// fpfh_voxel_factor · base_voxel_m`, with Open3D's registration recipe around it: normals
+/// from 2 FPFH voxels, features from 5, RANSAC inliers within 1.5.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PipelineConfig {
+    /// Base resolution, metres; ICP runs on the clouds voxelised at it.
+    pub base_voxel_m: f32,
+    /// FPFH grid as a multiple of the base voxel (2: FPFH at 5 cm for 3DMatch's 2.5 cm).
+    pub fpfh_voxel_factor: f32,
+    /// Normal radius, in FPFH voxels.
+    pub normal_radius_voxels: f32,
+    /// FPFH radius, in FPFH voxels.
+    pub feature_radius_voxels: f32,
+    /// RANSAC inlier distance, in FPFH voxels.
+    pub ransac_distance_voxels: f32,
+    /// RANSAC iteration cap.
+    pub ransac_max_iterations: usize,
+    /// RANSAC early-exit confidence.
+    pub ransac_confidence: f64,
+    /// Random points per cloud given to the matcher (the paper's protocol uses 5000).
+    pub max_match_points: Option<usize>,
+    /// Whether to run ICP after RANSAC.
+    pub refine: bool,
+    /// ICP correspondence distance, in base voxels.
+    pub icp_distance_voxels: f32,
+    /// Seed of every random choice (matcher subsets, RANSAC samples).
+    pub seed: u64,
+}
+
+impl PipelineConfig {
+    /// Open3D's 3DMatch recipe scaled to `base_voxel_m`.
+    pub fn for_base_voxel(base_voxel_m: f32, seed: u64) -> Self {
+        Self {
+            base_voxel_m,
+            fpfh_voxel_factor: 2.0,
+            normal_radius_voxels: 2.0,
+            feature_radius_voxels: 5.0,
+            ransac_distance_voxels: 1.5,
+            ransac_max_iterations: 100_000,
+            ransac_confidence: 0.999,
+            max_match_points: None,
+            refine: true,
+            icp_distance_voxels: 2.0,
+            seed,
+        }
+    }
+
+    /// The FPFH grid, metres.
+    pub fn fpfh_voxel_m(&self) -> f32 {
+        self.base_voxel_m * self.fpfh_voxel_factor
+    }
+
+    /// The inlier distance of the paper's inlier ratio: 0.1 m at 3DMatch's 2.5 cm base voxel,
+    /// scaled with the base voxel for other data.
+    pub fn inlier_distance_m(&self) -> f64 {
+        0.1 * f64::from(self.base_voxel_m) / 0.025
+    }
+}

@@ -1,0 +1,260 @@
+//! The registration pipeline: preprocess → describe → match → estimate → refine, composed from
+//! the ports of `msreg-geometry`.
+
+mod auto_voxel;
+mod config;
+
+use std::time::Instant;
+
+use anyhow::Context as _;
+use msreg_geometry::fpfh::{Fpfh, FpfhConfig};
+use msreg_geometry::matcher::{MatcherConfig, MutualMatcher};
+use msreg_geometry::neighbors::KdTree3;
+use msreg_geometry::normals::{NormalConfig, NormalOrientation, estimate_normals};
+use msreg_geometry::ports::{
+    DescriptorExtractor, Estimate, FeatureMatcher, Refinement, Refiner, RobustEstimator,
+};
+use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
+use msreg_geometry::voxel::{VoxelMode, voxelize};
+use msreg_geometry::{MatchedPoints, PointCloud};
+use msreg_robust::{Icp, IcpConfig, IcpMethod, Ransac, RansacConfig};
+use nalgebra::Isometry3;
+
+pub use auto_voxel::auto_base_voxel;
+pub use config::PipelineConfig;
+
+/// Wall time of each stage, seconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct StageTimings {
+    /// Reading the files (filled by the caller that loads them).
+    pub load: f64,
+    /// Voxel downsampling and normals.
+    pub preprocess: f64,
+    /// Descriptors.
+    pub describe: f64,
+    /// Descriptor matching.
+    #[serde(rename = "match")]
+    pub match_: f64,
+    /// Robust estimation.
+    pub estimate: f64,
+    /// Refinement (0 without it).
+    pub refine: f64,
+    /// Everything, load included.
+    pub total: f64,
+}
+
+/// A cloud prepared for the pipeline: the coarse FPFH-level cloud and the base-level cloud
+/// that refinement runs on, both with normals.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    /// Voxelised at the FPFH voxel, with normals.
+    pub coarse: PointCloud,
+    /// Voxelised at the base voxel, with normals.
+    pub fine: PointCloud,
+}
+
+/// Everything one registration produced.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// The final transform (refined when refinement ran).
+    pub t_tgt_from_src: Isometry3<f64>,
+    /// Whether the estimator found a valid transform.
+    pub valid: bool,
+    /// The putative correspondences, as points of the coarse clouds.
+    pub matches: MatchedPoints,
+    /// The estimator's result.
+    pub estimate: Estimate,
+    /// The refiner's result, when it ran.
+    pub refinement: Option<Refinement>,
+    /// Stage times (load left at 0).
+    pub timings: StageTimings,
+}
+
+/// Errors of a registration against the ground truth.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Evaluation {
+    /// Rotation error, degrees.
+    pub rre_deg: f64,
+    /// Translation error, metres.
+    pub rte_m: f64,
+    /// Fraction of the putative correspondences within the inlier distance under the ground
+    /// truth (the quantity behind feature-match recall).
+    pub inlier_ratio: f64,
+}
+
+/// Voxelises `cloud` at `voxel_m` (mean mode) and estimates normals within `normal_radius_m`
+/// (30 neighbours at most, oriented towards the centroid).
+///
+/// # Errors
+/// If the cloud is empty, spans too many voxels, or a parameter is not positive.
+pub fn downsample_with_normals(
+    cloud: &PointCloud,
+    voxel_m: f32,
+    normal_radius_m: f32,
+) -> anyhow::Result<PointCloud> {
+    let down = voxelize(cloud, voxel_m, VoxelMode::Mean)?.cloud;
+    let tree = KdTree3::new(down.positions())?;
+    let normal_config = NormalConfig {
+        radius_m: normal_radius_m,
+        max_neighbors: 30,
+        orientation: NormalOrientation::TowardsCentroid,
+    };
+    let normals = estimate_normals(&down, &tree, &normal_config)?;
+    Ok(down.with_normals(normals)?)
+}
+
+/// Voxelises `cloud` at the FPFH and base voxels of `config`, with normals on both.
+///
+/// # Errors
+/// If the cloud is empty, spans too many voxels, or the configuration is invalid.
+pub fn prepare(cloud: &PointCloud, config: &PipelineConfig) -> anyhow::Result<Prepared> {
+    let fpfh_voxel = config.fpfh_voxel_m();
+    Ok(Prepared {
+        coarse: downsample_with_normals(cloud, fpfh_voxel, config.normal_radius_voxels * fpfh_voxel)?,
+        fine: downsample_with_normals(cloud, config.base_voxel_m, 2.0 * config.base_voxel_m)?,
+    })
+}
+
+/// The stages of one pipeline, any adapters of the ports.
+#[derive(Debug, Clone)]
+pub struct Pipeline<D, M, E, R> {
+    /// Computes descriptors on the coarse clouds.
+    pub extractor: D,
+    /// Matches them.
+    pub matcher: M,
+    /// Estimates the transform from the matches.
+    pub estimator: E,
+    /// Refines it on the fine clouds, if present.
+    pub refiner: Option<R>,
+}
+
+/// The classical pipeline the learned descriptor must beat.
+pub type ClassicalPipeline = Pipeline<Fpfh, MutualMatcher, Ransac, Icp>;
+
+/// FPFH + mutual matching + RANSAC (+ point-to-plane ICP) configured from `config`.
+///
+/// # Errors
+/// If a derived parameter is invalid (non-positive voxel).
+pub fn classical(config: &PipelineConfig) -> anyhow::Result<ClassicalPipeline> {
+    anyhow::ensure!(
+        config.base_voxel_m.is_finite() && config.base_voxel_m > 0.0,
+        "the base voxel must be a positive length, got {}",
+        config.base_voxel_m
+    );
+    let fpfh_voxel = config.fpfh_voxel_m();
+    let distance_m = f64::from(config.ransac_distance_voxels * fpfh_voxel);
+    let ransac = RansacConfig {
+        max_iterations: config.ransac_max_iterations,
+        confidence: config.ransac_confidence,
+        seed: config.seed,
+        ..RansacConfig::open3d(distance_m)
+    };
+    let icp = IcpConfig {
+        method: IcpMethod::PointToPlane,
+        max_correspondence_distance_m: f64::from(config.icp_distance_voxels * config.base_voxel_m),
+        ..IcpConfig::open3d(1.0)
+    };
+    Ok(Pipeline {
+        extractor: Fpfh::new(FpfhConfig {
+            radius_m: config.feature_radius_voxels * fpfh_voxel,
+            max_neighbors: 100,
+        }),
+        matcher: MutualMatcher::new(MatcherConfig {
+            max_points: config.max_match_points,
+            mutual: true,
+            seed: config.seed,
+        }),
+        estimator: Ransac::new(ransac)?,
+        refiner: config.refine.then(|| Icp::new(icp)).transpose()?,
+    })
+}
+
+impl<D, M, E, R> Pipeline<D, M, E, R>
+where
+    D: DescriptorExtractor + Sync,
+    M: FeatureMatcher,
+    E: RobustEstimator,
+    R: Refiner,
+{
+    /// Registers `src` to `tgt` (both raw clouds), preprocessing them with `config`.
+    ///
+    /// # Errors
+    /// On bad input (empty clouds, too few matches for the estimator) or a stage's failure;
+    /// an estimator that finds no valid transform is not an error (`Outcome::valid`).
+    pub fn run(
+        &self,
+        src: &PointCloud,
+        tgt: &PointCloud,
+        config: &PipelineConfig,
+    ) -> anyhow::Result<Outcome> {
+        let mut timings = StageTimings::default();
+        let clock = Instant::now();
+        let (src_p, tgt_p) = rayon::join(|| prepare(src, config), || prepare(tgt, config));
+        let (src_p, tgt_p) = (src_p.context("source")?, tgt_p.context("target")?);
+        timings.preprocess = clock.elapsed().as_secs_f64();
+        tracing::info!(
+            src_points = src_p.coarse.len(),
+            tgt_points = tgt_p.coarse.len(),
+            fpfh_voxel_m = config.fpfh_voxel_m(),
+            "preprocessed"
+        );
+
+        let clock = Instant::now();
+        let (src_d, tgt_d) = rayon::join(
+            || self.extractor.describe(&src_p.coarse),
+            || self.extractor.describe(&tgt_p.coarse),
+        );
+        let (src_d, tgt_d) = (src_d.context("source descriptors")?, tgt_d.context("target descriptors")?);
+        timings.describe = clock.elapsed().as_secs_f64();
+
+        let clock = Instant::now();
+        let correspondences = self.matcher.match_features(&src_d, &tgt_d)?;
+        let matches = MatchedPoints::from_correspondences(&src_p.coarse, &tgt_p.coarse, &correspondences)?;
+        timings.match_ = clock.elapsed().as_secs_f64();
+        tracing::info!(correspondences = matches.len(), "matched");
+
+        let clock = Instant::now();
+        let estimate = self.estimator.estimate(&matches)?;
+        timings.estimate = clock.elapsed().as_secs_f64();
+        tracing::info!(inliers = estimate.inliers.len(), valid = estimate.valid, "estimated");
+
+        let clock = Instant::now();
+        let refinement = match (&self.refiner, estimate.valid) {
+            (Some(refiner), true) => {
+                Some(refiner.refine(&src_p.fine, &tgt_p.fine, &estimate.t_tgt_from_src)?)
+            }
+            _ => None,
+        };
+        timings.refine = clock.elapsed().as_secs_f64();
+        let t_tgt_from_src =
+            refinement.as_ref().map_or(estimate.t_tgt_from_src, |r| r.t_tgt_from_src);
+        Ok(Outcome {
+            t_tgt_from_src,
+            valid: estimate.valid,
+            matches,
+            estimate,
+            refinement,
+            timings,
+        })
+    }
+}
+
+/// Compares `outcome` with the ground truth `t_tgt_from_src_gt`.
+pub fn evaluate(outcome: &Outcome, t_tgt_from_src_gt: &Isometry3<f64>, inlier_distance_m: f64) -> Evaluation {
+    let good = outcome
+        .matches
+        .src()
+        .iter()
+        .zip(outcome.matches.tgt())
+        .filter(|(s, t)| (t_tgt_from_src_gt * *s - *t).norm() < inlier_distance_m)
+        .count();
+    Evaluation {
+        rre_deg: rotation_error_deg(&outcome.t_tgt_from_src, t_tgt_from_src_gt),
+        rte_m: translation_error_m(&outcome.t_tgt_from_src, t_tgt_from_src_gt),
+        inlier_ratio: if outcome.matches.is_empty() {
+            0.0
+        } else {
+            good as f64 / outcome.matches.len() as f64
+        },
+    }
+}
