@@ -14,7 +14,7 @@ use msreg_geometry::matcher::{MatcherConfig, MutualMatcher};
 use msreg_geometry::ports::{FeatureMatcher as _, Refiner as _, RobustEstimator as _};
 use msreg_geometry::transform::{matrix_rows, rotation_error_deg, translation_error_m};
 use msreg_geometry::{MatchedPoints, PointCloud};
-use msreg_robust::{Icp, IcpConfig, IcpMethod, Ransac, RansacConfig};
+use msreg_robust::{Icp, IcpConfig, Ransac, RansacConfig};
 use serde_json::json;
 use xtask::pipeline::downsample_with_normals;
 
@@ -159,10 +159,7 @@ fn run_ours(
     let ransac_s = clock.elapsed().as_secs_f64();
 
     let clock = Instant::now();
-    let icp = Icp::new(IcpConfig {
-        method: IcpMethod::PointToPlane,
-        ..IcpConfig::open3d(0.4 * f64::from(voxel_m))
-    })?;
+    let icp = Icp::new(IcpConfig::point_to_plane(0.4 * f64::from(voxel_m)))?;
     let refined = icp.refine(&src_down, &tgt_down, &estimate.t_tgt_from_src)?;
     let icp_s = clock.elapsed().as_secs_f64();
     tracing::debug!(t = ?matrix_rows(&refined.t_tgt_from_src), "refined");

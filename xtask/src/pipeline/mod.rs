@@ -17,7 +17,7 @@ use msreg_geometry::ports::{
 use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
 use msreg_geometry::voxel::{VoxelMode, voxelize};
 use msreg_geometry::{MatchedPoints, PointCloud};
-use msreg_robust::{Icp, IcpConfig, IcpMethod, Ransac, RansacConfig};
+use msreg_robust::{Icp, IcpConfig, Ransac, RansacConfig};
 use nalgebra::Isometry3;
 
 pub use auto_voxel::auto_base_voxel;
@@ -149,11 +149,7 @@ pub fn classical(config: &PipelineConfig) -> anyhow::Result<ClassicalPipeline> {
         seed: config.seed,
         ..RansacConfig::open3d(distance_m)
     };
-    let icp = IcpConfig {
-        method: IcpMethod::PointToPlane,
-        max_correspondence_distance_m: f64::from(config.icp_distance_voxels * config.base_voxel_m),
-        ..IcpConfig::open3d(1.0)
-    };
+    let icp = IcpConfig::point_to_plane(f64::from(config.icp_distance_voxels * config.base_voxel_m));
     Ok(Pipeline {
         extractor: Fpfh::new(FpfhConfig {
             radius_m: config.feature_radius_voxels * fpfh_voxel,
