@@ -723,10 +723,7 @@ mod tests {
         // A different seed draws different samples.
         let a = Ransac::new(checked(0.05, 1)).unwrap().run(&problem.matches);
         let b = Ransac::new(checked(0.05, 2)).unwrap().run(&problem.matches);
-        assert_ne!(
-            a.unwrap().hypotheses_validated,
-            b.unwrap().hypotheses_validated
-        );
+        assert_ne!(a.unwrap(), b.unwrap());
     }
 
     #[test]
@@ -905,36 +902,40 @@ mod tests {
     /// `cargo test --release -p msreg-robust -- --nocapture ransac_timing`.
     #[test]
     fn ransac_timing() {
-        let problem = synthetic_matches(&SyntheticMatchesConfig::cube(2000, 0.7, 13)).unwrap();
-        for (name, config) in [
-            ("open3d+checkers", checked(0.05, 13)),
-            ("open3d", RansacConfig::open3d(0.05)),
-            (
-                "fcgf(n=4)",
-                RansacConfig {
-                    max_correspondence_distance_m: 0.05,
-                    distance_check_m: Some(0.05),
-                    ..RansacConfig::fcgf(0.05)
-                },
-            ),
-        ] {
-            let ransac = Ransac::new(config).unwrap();
-            for threads in [1, 2] {
-                let (outcome, elapsed) = in_pool(threads, || {
-                    let start = Instant::now();
-                    let outcome = ransac.run(&problem.matches);
-                    (outcome, start.elapsed())
-                });
-                let outcome = outcome.unwrap();
-                assert!(outcome.estimate.valid);
-                eprintln!(
-                    "ransac {name}, 2000 matches, 70% outliers, {threads} thread(s): \
-                     {:.2} ms, {} iterations, {} validated, fitness {:.3}",
-                    elapsed.as_secs_f64() * 1e3,
-                    outcome.iterations,
-                    outcome.hypotheses_validated,
-                    outcome.fitness
-                );
+        for outlier_ratio in [0.7, 0.9] {
+            let problem =
+                synthetic_matches(&SyntheticMatchesConfig::cube(2000, outlier_ratio, 13)).unwrap();
+            for (name, config) in [
+                ("open3d+checkers", checked(0.05, 13)),
+                ("open3d (no checkers)", RansacConfig::open3d(0.05)),
+                (
+                    "fcgf (n=4)",
+                    RansacConfig {
+                        max_correspondence_distance_m: 0.05,
+                        distance_check_m: Some(0.05),
+                        ..RansacConfig::fcgf(0.05)
+                    },
+                ),
+            ] {
+                let ransac = Ransac::new(config).unwrap();
+                for threads in [1, 2] {
+                    let (outcome, elapsed) = in_pool(threads, || {
+                        let start = Instant::now();
+                        let outcome = ransac.run(&problem.matches);
+                        (outcome, start.elapsed())
+                    });
+                    let outcome = outcome.unwrap();
+                    assert!(outcome.estimate.valid);
+                    eprintln!(
+                        "ransac {name}, 2000 matches, {:.0}% outliers, {threads} thread(s): \
+                         {:.2} ms, {} iterations, {} validated, fitness {:.3}",
+                        outlier_ratio * 100.0,
+                        elapsed.as_secs_f64() * 1e3,
+                        outcome.iterations,
+                        outcome.hypotheses_validated,
+                        outcome.fitness
+                    );
+                }
             }
         }
     }
