@@ -60,12 +60,14 @@ pub fn matrix_rows(t: &Isometry3<f64>) -> [[f64; 4]; 4] {
     std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)]))
 }
 
-/// Relative rotation error in degrees, `acos((tr(R_a R_bᵀ) − 1) / 2)`, the RRE of the 3DMatch
-/// and ETH protocols (argument clamped to [−1, 1]).
+/// Relative rotation error in degrees, the angle of `R_a R_bᵀ`: the RRE of the 3DMatch and
+/// ETH protocols, `acos((tr(R_a R_bᵀ) − 1) / 2)`.
+///
+/// Computed as `2 atan2(‖q.xyz‖, |q.w|)` of the relative quaternion, which equals the `acos`
+/// form but keeps full precision for small angles (`acos` near 1 cannot resolve 1e-6°).
 pub fn rotation_error_deg(a: &Isometry3<f64>, b: &Isometry3<f64>) -> f64 {
-    let r = a.rotation.to_rotation_matrix() * b.rotation.to_rotation_matrix().transpose();
-    let cos = ((r.matrix().trace() - 1.0) / 2.0).clamp(-1.0, 1.0);
-    cos.acos().to_degrees()
+    let q = a.rotation * b.rotation.inverse();
+    (2.0 * q.imag().norm().atan2(q.w.abs())).to_degrees()
 }
 
 /// Relative translation error in metres, `‖t_a − t_b‖`, the RTE of the same protocols.

@@ -154,7 +154,13 @@ fn run_ours(
     let match_s = clock.elapsed().as_secs_f64();
 
     let clock = Instant::now();
-    let ransac = Ransac::new(RansacConfig { seed, ..RansacConfig::open3d(1.5 * f64::from(voxel_m)) })?;
+    let distance_m = 1.5 * f64::from(voxel_m);
+    let ransac = Ransac::new(RansacConfig {
+        edge_length_ratio: Some(0.9),
+        distance_check_m: Some(distance_m),
+        seed,
+        ..RansacConfig::open3d(distance_m)
+    })?;
     let estimate = ransac.estimate(&matches)?;
     let ransac_s = clock.elapsed().as_secs_f64();
 

@@ -144,6 +144,8 @@ pub fn classical(config: &PipelineConfig) -> anyhow::Result<ClassicalPipeline> {
     let fpfh_voxel = config.fpfh_voxel_m();
     let distance_m = f64::from(config.ransac_distance_voxels * fpfh_voxel);
     let ransac = RansacConfig {
+        edge_length_ratio: Some(0.9),
+        distance_check_m: Some(distance_m),
         max_iterations: config.ransac_max_iterations,
         confidence: config.ransac_confidence,
         seed: config.seed,

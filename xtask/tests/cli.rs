@@ -1,0 +1,133 @@
+//! The CLI contract of `cargo xtask register`: one JSON object with `--json`, exit status 0 /
+//! 1 / 2, errors naming the file.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use msreg_geometry::io::write_ply;
+use msreg_geometry::synthetic::demo_pair;
+use msreg_geometry::transform::matrix_rows;
+use msreg_geometry::voxel::{VoxelMode, voxelize};
+use msreg_geometry::PointCloud;
+
+fn xtask(args: &[&std::ffi::OsStr]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_xtask")).args(args).output().unwrap()
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("msreg-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// The demo pair thinned to 1 cm, written as PLY, with its ground truth.
+fn write_pair(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    let pair = demo_pair(5).unwrap();
+    let thin = |c: &PointCloud| voxelize(c, 0.01, VoxelMode::Representative).unwrap().cloud;
+    let (src, tgt, gt) = (dir.join("src.ply"), dir.join("tgt.ply"), dir.join("gt.txt"));
+    write_ply(&src, &thin(&pair.src)).unwrap();
+    write_ply(&tgt, &thin(&pair.tgt)).unwrap();
+    let rows = matrix_rows(&pair.t_tgt_from_src);
+    let text: String = std::iter::once("# T_tgt_from_src\n".to_string())
+        .chain(rows.iter().map(|r| format!("{} {} {} {}\n", r[0], r[1], r[2], r[3])))
+        .collect();
+    std::fs::write(&gt, text).unwrap();
+    (src, tgt, gt)
+}
+
+#[test]
+fn register_json_reports_a_valid_transform_and_its_errors() {
+    let dir = scratch("json");
+    let (src, tgt, gt) = write_pair(&dir);
+    let out = dir.join("aligned.ply");
+    let o = xtask(&[
+        "register".as_ref(),
+        src.as_os_str(),
+        tgt.as_os_str(),
+        "--voxel".as_ref(),
+        "0.025".as_ref(),
+        "--gt".as_ref(),
+        gt.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--json".as_ref(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8(o.stdout).unwrap();
+    assert_eq!(stdout.trim().lines().count(), 1, "exactly one JSON line: {stdout}");
+    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(v["ok"], true);
+    assert_eq!(v["descriptor"], "fpfh");
+    assert_eq!(v["estimator"], "ransac");
+    assert_eq!(v["T_tgt_from_src"].as_array().unwrap().len(), 4);
+    for key in ["n_src", "n_tgt", "n_correspondences", "n_inliers"] {
+        assert!(v[key].as_u64().unwrap() > 0, "{key}");
+    }
+    for key in ["load", "preprocess", "describe", "match", "estimate", "refine", "total"] {
+        assert!(v["timings_s"][key].as_f64().unwrap() >= 0.0, "timing {key}");
+    }
+    assert!(v["eval"]["rre_deg"].as_f64().unwrap() < 2.0, "{v}");
+    assert!(v["eval"]["rte_m"].as_f64().unwrap() < 0.05, "{v}");
+    let ratio = v["eval"]["inlier_ratio"].as_f64().unwrap();
+    assert!(ratio > 0.0 && ratio <= 1.0);
+    assert!(out.is_file());
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn register_without_voxel_chooses_one_and_says_so() {
+    let dir = scratch("auto");
+    let (src, tgt, _) = write_pair(&dir);
+    let o = xtask(&["register".as_ref(), src.as_os_str(), tgt.as_os_str(), "--json".as_ref()]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["voxel_auto"], true);
+    let voxel = v["voxel_m"].as_f64().unwrap();
+    assert!(voxel > 0.005 && voxel < 0.1, "chosen voxel {voxel}");
+    assert!(v.get("eval").is_none(), "no eval without --gt");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn no_consensus_exits_with_one_and_still_prints_json() {
+    // The target is the source scaled three times: no rigid motion explains any sample, so
+    // every hypothesis fails the edge-length check.
+    let dir = scratch("invalid");
+    let (src, _, _) = write_pair(&dir);
+    let cloud = msreg_geometry::io::read_cloud(&src).unwrap();
+    let scaled = PointCloud::new(cloud.positions().iter().map(|p| p * 3.0).collect());
+    let tgt = dir.join("scaled.ply");
+    write_ply(&tgt, &scaled).unwrap();
+    let o = xtask(&[
+        "register".as_ref(),
+        src.as_os_str(),
+        tgt.as_os_str(),
+        "--voxel".as_ref(),
+        "0.025".as_ref(),
+        "--json".as_ref(),
+    ]);
+    assert_eq!(o.status.code(), Some(1), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["ok"], false);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn bad_input_exits_with_two_and_names_the_file() {
+    let dir = scratch("bad");
+    let missing = dir.join("does-not-exist.ply");
+    let o = xtask(&["register".as_ref(), missing.as_os_str(), missing.as_os_str()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("does-not-exist.ply"));
+
+    let garbage = dir.join("garbage.ply");
+    std::fs::write(&garbage, b"ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n").unwrap();
+    let o = xtask(&["register".as_ref(), garbage.as_os_str(), garbage.as_os_str()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("garbage.ply"));
+
+    let o = xtask(&["register".as_ref(), garbage.as_os_str()]);
+    assert_eq!(o.status.code(), Some(2), "usage error");
+    let o = xtask(&["register".as_ref(), garbage.as_os_str(), garbage.as_os_str(), "--voxel".as_ref(), "-1".as_ref()]);
+    assert_eq!(o.status.code(), Some(2), "negative voxel");
+    std::fs::remove_dir_all(dir).unwrap();
+}
