@@ -33,6 +33,19 @@ pub enum Error {
         /// What is not supported.
         message: String,
     },
+    /// An input is larger than a limit that bounds the memory a reader may allocate (see
+    /// [`crate::io::limits`]).
+    #[error("{path}: {what} is {size} bytes, over the limit of {limit} bytes")]
+    TooLarge {
+        /// The file.
+        path: PathBuf,
+        /// What is too large (the file, its decompressed content, ...).
+        what: &'static str,
+        /// Its size, bytes (for a stream cut off at the limit, the limit plus one).
+        size: u64,
+        /// The limit, bytes.
+        limit: u64,
+    },
     /// An operation needs at least `needed` points (or items) and got `got`.
     #[error("{op}: needs at least {needed} points, got {got}")]
     TooFewPoints {

@@ -2,7 +2,8 @@
 //!
 //! The centre of msreg's hexagon: the domain types (point clouds, descriptors,
 //! correspondences, rigid transforms), the [`ports`] every pipeline stage implements, and the
-//! geometric building blocks that need no learning.
+//! geometric building blocks that need no learning, plus the point-cloud, mesh and pose file
+//! I/O ([`io`]).
 //!
 //! ```
 //! use msreg_geometry::{PointCloud, transform::rotation_error_deg};
@@ -19,6 +20,7 @@ pub mod cloud;
 pub mod correspondence;
 pub mod descriptors;
 pub mod error;
+pub mod io;
 pub mod neighbors;
 pub mod ports;
 pub mod transform;
