@@ -38,7 +38,8 @@ fn values(line: &[u8]) -> impl Iterator<Item = &[u8]> {
 /// with a non-numeric value is a header naming the columns (`x y z`, `nx`/`normal_x`...,
 /// `red`/`r`...; case-insensitive, quotes ignored); without one, the first three columns are
 /// x y z and a six-column file is x y z nx ny nz. A first line holding a single integer (the
-/// point count of `.pts` files) is skipped. Named colour columns are 0..=255.
+/// point count of `.pts` files) is skipped. Named colour columns are 0..=255. Runs of
+/// separators count as one, so empty fields (`1,,2`) are not supported.
 pub(crate) fn parse(bytes: &[u8], name: &str) -> Result<RawPoints> {
     if bytes.is_empty() {
         return Err(parse_error(name, "empty file"));

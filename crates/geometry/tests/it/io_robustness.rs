@@ -288,3 +288,29 @@ fn mutated_inputs_never_panic() {
     println!("mutants: {ok} parsed, {err} rejected");
     assert!(ok > 0 && err > 0);
 }
+
+#[test]
+fn the_fuzz_seeds_parse() {
+    let seeds = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/seeds");
+    let mut n = 0;
+    for (target, format) in [
+        ("ply", Format::Ply),
+        ("pcd", Format::Pcd),
+        ("text", Format::Xyz),
+        ("vtk", Format::Vtk),
+        ("off", Format::Off),
+        ("obj", Format::Obj),
+    ] {
+        for entry in std::fs::read_dir(seeds.join(target)).unwrap() {
+            let path = entry.unwrap().path();
+            let bytes = std::fs::read(&path).unwrap();
+            let name = path.display().to_string();
+            parse_cloud(&bytes, format, &name).unwrap_or_else(|e| panic!("{e}"));
+            if format.carries_faces() {
+                parse_mesh(&bytes, format, &name).unwrap_or_else(|e| panic!("{e}"));
+            }
+            n += 1;
+        }
+    }
+    assert!(n >= 12, "{n} seeds");
+}

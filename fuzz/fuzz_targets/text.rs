@@ -1,0 +1,13 @@
+//! Fuzz target: the delimited-text (XYZ/TXT/CSV) parser on arbitrary bytes must return `Ok`
+//! or `Err`, never panic, hang or allocate without bound.
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+use msreg_geometry::io::{Format, parse_cloud};
+
+fuzz_target!(|data: &[u8]| {
+    if let Ok((cloud, report)) = parse_cloud(data, Format::Xyz, "fuzz") {
+        assert!(!cloud.is_empty());
+        assert_eq!(report.points_read, cloud.len() + report.dropped_non_finite);
+    }
+});
