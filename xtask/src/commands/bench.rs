@@ -67,7 +67,9 @@ fn classical(args: &ClassicalArgs) -> anyhow::Result<ExitCode> {
     let tgt = read_cloud(&tgt_path)?;
     let pool = rayon::ThreadPoolBuilder::new().num_threads(args.threads).build()?;
     let runs: Vec<Run> = pool.install(|| {
-        (0..args.repeats).map(|k| run_ours(&src, &tgt, &gt, args.voxel, k as u64)).collect()
+        (0..args.repeats)
+            .map(|k| run_ours(&src, &tgt, &gt, args.voxel, k as u64))
+            .collect::<anyhow::Result<Vec<Run>>>()
     })?;
     let median = |f: fn(&Run) -> f64| {
         let mut v: Vec<f64> = runs.iter().map(f).collect();

@@ -198,10 +198,9 @@ where
         );
 
         let clock = Instant::now();
-        let (src_d, tgt_d) = rayon::join(
-            || self.extractor.describe(&src_p.coarse),
-            || self.extractor.describe(&tgt_p.coarse),
-        );
+        let extractor = &self.extractor;
+        let (src_d, tgt_d) =
+            rayon::join(|| extractor.describe(&src_p.coarse), || extractor.describe(&tgt_p.coarse));
         let (src_d, tgt_d) = (src_d.context("source descriptors")?, tgt_d.context("target descriptors")?);
         timings.describe = clock.elapsed().as_secs_f64();
 
