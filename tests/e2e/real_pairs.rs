@@ -1,19 +1,28 @@
 use std::path::Path;
 
 use msreg_bench::gt_log::read_gt_log;
-use msreg_geometry::io::{read_cloud, read_named_poses, read_transform};
 use msreg_geometry::PointCloud;
+use msreg_geometry::io::{read_cloud, read_named_poses, read_transform};
 use msreg_tests::shared_data;
 use nalgebra::Isometry3;
-use xtask::pipeline::{Evaluation, PipelineConfig, classical, evaluate};
+use xtask::pipeline::{Evaluation, PipelineConfig, auto_base_voxel, classical, evaluate};
 
 /// Registers `src` onto `tgt` at `base_voxel_m` and returns the errors against `gt`.
-fn register(src: &PointCloud, tgt: &PointCloud, gt: &Isometry3<f64>, base_voxel_m: f32) -> Evaluation {
+fn register(
+    src: &PointCloud,
+    tgt: &PointCloud,
+    gt: &Isometry3<f64>,
+    base_voxel_m: f32,
+) -> Evaluation {
     let config = PipelineConfig::for_base_voxel(base_voxel_m, 0);
     let outcome = classical(&config).unwrap().run(src, tgt, &config).unwrap();
     assert!(outcome.valid, "the estimator found no valid transform");
     let eval = evaluate(&outcome, gt, config.inlier_distance_m());
-    println!("{eval:?}, {} correspondences, {} inliers", outcome.matches.len(), outcome.estimate.inliers.len());
+    println!(
+        "{eval:?}, {} correspondences, {} inliers",
+        outcome.matches.len(),
+        outcome.estimate.inliers.len()
+    );
     eval
 }
 
@@ -70,7 +79,9 @@ fn bunny_scans() {
     let poses = read_named_poses(&scans.join("poses_world_from_scan.txt")).unwrap();
     let pose = |name: &str| poses.iter().find(|(n, _)| n == name).unwrap().1;
     // Neighbouring views overlap; 000 and 180 see opposite sides of the bunny.
-    for (src_name, tgt_name) in [("bun045.ply", "bun000.ply"), ("bun090.ply", "bun045.ply"), ("bun180.ply", "bun090.ply")] {
+    for (src_name, tgt_name) in
+        [("bun045.ply", "bun000.ply"), ("bun090.ply", "bun045.ply"), ("bun180.ply", "bun090.ply")]
+    {
         let src = read_cloud(&scans.join(src_name)).unwrap();
         let tgt = read_cloud(&scans.join(tgt_name)).unwrap();
         let gt = pose(tgt_name).inverse() * pose(src_name);
@@ -89,5 +100,10 @@ fn libpointmatcher_car() {
     let tgt = read_cloud(&dir.join("car_cloud400.csv")).unwrap();
     // The list gives each reading's pose in the frame of car_cloud400 (the identity).
     let gt = pose("car_cloud400.csv").inverse() * pose("car_cloud401.csv");
-    assert_within("car 401 -> 400", &register(&src, &tgt, &gt, 0.02), 5.0, 0.05);
+    // A 130 m outdoor sweep with no stated resolution: let the pipeline choose the voxel, and
+    // hold it to the outdoor (ETH) success thresholds.
+    let voxel =
+        auto_base_voxel(&src, PipelineConfig::for_base_voxel(1.0, 0).fpfh_voxel_factor).unwrap();
+    assert!(voxel > 0.1 && voxel < 1.0, "chosen voxel {voxel} m");
+    assert_within("car 401 -> 400", &register(&src, &tgt, &gt, voxel), 4.0, 0.15);
 }

@@ -4,11 +4,11 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use msreg_geometry::PointCloud;
 use msreg_geometry::io::write_ply;
 use msreg_geometry::synthetic::demo_pair;
 use msreg_geometry::transform::matrix_rows;
 use msreg_geometry::voxel::{VoxelMode, voxelize};
-use msreg_geometry::PointCloud;
 
 fn xtask(args: &[&std::ffi::OsStr]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_xtask")).args(args).output().unwrap()
@@ -120,14 +120,21 @@ fn bad_input_exits_with_two_and_names_the_file() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("does-not-exist.ply"));
 
     let garbage = dir.join("garbage.ply");
-    std::fs::write(&garbage, b"ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n").unwrap();
+    std::fs::write(&garbage, b"ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n")
+        .unwrap();
     let o = xtask(&["register".as_ref(), garbage.as_os_str(), garbage.as_os_str()]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("garbage.ply"));
 
     let o = xtask(&["register".as_ref(), garbage.as_os_str()]);
     assert_eq!(o.status.code(), Some(2), "usage error");
-    let o = xtask(&["register".as_ref(), garbage.as_os_str(), garbage.as_os_str(), "--voxel".as_ref(), "-1".as_ref()]);
+    let o = xtask(&[
+        "register".as_ref(),
+        garbage.as_os_str(),
+        garbage.as_os_str(),
+        "--voxel".as_ref(),
+        "-1".as_ref(),
+    ]);
     assert_eq!(o.status.code(), Some(2), "negative voxel");
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -38,11 +38,8 @@ pub fn read_gt_log(path: &Path) -> Result<Vec<GtPair>> {
 /// [`Error::Parse`] for a header without three integers, a matrix row without four numbers,
 /// a truncated record, or a matrix that is not a rigid transform.
 pub fn parse_gt_log(text: &str, name: &str) -> Result<Vec<GtPair>> {
-    let parse_error = |line: usize, message: String| Error::Parse {
-        path: PathBuf::from(name),
-        line,
-        message,
-    };
+    let parse_error =
+        |line: usize, message: String| Error::Parse { path: PathBuf::from(name), line, message };
     let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
     let mut pairs = Vec::new();
     while let Some((line_no, header)) = lines.next() {
@@ -52,20 +49,26 @@ pub fn parse_gt_log(text: &str, name: &str) -> Result<Vec<GtPair>> {
             .collect::<std::result::Result<_, _>>()
             .map_err(|e| parse_error(line_no + 1, format!("record header `{header}`: {e}")))?;
         let [i, j, n_fragments] = ids[..] else {
-            return Err(parse_error(line_no + 1, format!("record header `{header}` must be `i j n`")));
+            return Err(parse_error(
+                line_no + 1,
+                format!("record header `{header}` must be `i j n`"),
+            ));
         };
         let mut m = Matrix4::zeros();
         for r in 0..4 {
-            let (row_no, row) = lines
-                .next()
-                .ok_or_else(|| parse_error(line_no + 1, "record truncated: expected 4 matrix rows".into()))?;
+            let (row_no, row) = lines.next().ok_or_else(|| {
+                parse_error(line_no + 1, "record truncated: expected 4 matrix rows".into())
+            })?;
             let values: Vec<f64> = row
                 .split_whitespace()
                 .map(str::parse)
                 .collect::<std::result::Result<_, _>>()
                 .map_err(|e| parse_error(row_no + 1, format!("matrix row `{row}`: {e}")))?;
             if values.len() != 4 {
-                return Err(parse_error(row_no + 1, format!("matrix row has {} values, expected 4", values.len())));
+                return Err(parse_error(
+                    row_no + 1,
+                    format!("matrix row has {} values, expected 4", values.len()),
+                ));
             }
             for (c, v) in values.into_iter().enumerate() {
                 m[(r, c)] = v;

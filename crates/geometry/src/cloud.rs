@@ -19,11 +19,7 @@ pub struct PointCloud {
 impl PointCloud {
     /// A cloud with positions only.
     pub fn new(positions: Vec<Point3<f32>>) -> Self {
-        Self {
-            positions,
-            normals: None,
-            colors: None,
-        }
+        Self { positions, normals: None, colors: None }
     }
 
     /// Attaches unit normals, one per point.
@@ -40,12 +36,7 @@ impl PointCloud {
     /// # Errors
     /// [`Error::LengthMismatch`] if `colors.len() != self.len()`.
     pub fn with_colors(mut self, colors: Vec<[u8; 3]>) -> Result<Self> {
-        check_len(
-            "PointCloud::with_colors",
-            "colors",
-            colors.len(),
-            self.len(),
-        )?;
+        check_len("PointCloud::with_colors", "colors", colors.len(), self.len())?;
         self.colors = Some(colors);
         Ok(self)
     }
@@ -55,12 +46,7 @@ impl PointCloud {
     /// # Errors
     /// [`Error::LengthMismatch`] if `normals.len() != self.len()`.
     pub fn set_normals(&mut self, normals: Vec<Vector3<f32>>) -> Result<()> {
-        check_len(
-            "PointCloud::set_normals",
-            "normals",
-            normals.len(),
-            self.len(),
-        )?;
+        check_len("PointCloud::set_normals", "normals", normals.len(), self.len())?;
         self.normals = Some(normals);
         Ok(())
     }
@@ -114,14 +100,8 @@ impl PointCloud {
         let pick = |i: &u32| *i as usize;
         Ok(Self {
             positions: indices.iter().map(|i| self.positions[pick(i)]).collect(),
-            normals: self
-                .normals
-                .as_ref()
-                .map(|n| indices.iter().map(|i| n[pick(i)]).collect()),
-            colors: self
-                .colors
-                .as_ref()
-                .map(|c| indices.iter().map(|i| c[pick(i)]).collect()),
+            normals: self.normals.as_ref().map(|n| indices.iter().map(|i| n[pick(i)]).collect()),
+            colors: self.colors.as_ref().map(|c| indices.iter().map(|i| c[pick(i)]).collect()),
         })
     }
 
@@ -130,10 +110,7 @@ impl PointCloud {
         let t = t_new_from_cloud.cast::<f32>();
         Self {
             positions: self.positions.iter().map(|p| t * p).collect(),
-            normals: self
-                .normals
-                .as_ref()
-                .map(|n| n.iter().map(|v| t.rotation * v).collect()),
+            normals: self.normals.as_ref().map(|n| n.iter().map(|v| t.rotation * v).collect()),
             colors: self.colors.clone(),
         }
     }
@@ -141,11 +118,7 @@ impl PointCloud {
     /// The axis-aligned bounding box `(min, max)`, or `None` for an empty cloud.
     pub fn bounding_box(&self) -> Option<(Point3<f32>, Point3<f32>)> {
         let first = *self.positions.first()?;
-        Some(
-            self.positions
-                .iter()
-                .fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p))),
-        )
+        Some(self.positions.iter().fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p))))
     }
 
     /// The mean of the positions, in f64, or `None` for an empty cloud.
@@ -156,24 +129,13 @@ impl PointCloud {
         let sum = self
             .positions
             .iter()
-            .fold(Vector3::<f64>::zeros(), |acc, p| {
-                acc + p.coords.cast::<f64>()
-            });
+            .fold(Vector3::<f64>::zeros(), |acc, p| acc + p.coords.cast::<f64>());
         Some(Point3::from(sum / self.len() as f64))
     }
 }
 
 fn check_len(op: &'static str, what: &'static str, got: usize, expected: usize) -> Result<()> {
-    if got == expected {
-        Ok(())
-    } else {
-        Err(Error::LengthMismatch {
-            op,
-            what,
-            got,
-            expected,
-        })
-    }
+    if got == expected { Ok(()) } else { Err(Error::LengthMismatch { op, what, got, expected }) }
 }
 
 #[cfg(test)]
@@ -191,22 +153,13 @@ mod tests {
     #[test]
     fn attributes_must_match_length() {
         let err = three().with_normals(vec![Vector3::z(); 2]).unwrap_err();
-        assert!(matches!(
-            err,
-            Error::LengthMismatch {
-                got: 2,
-                expected: 3,
-                ..
-            }
-        ));
+        assert!(matches!(err, Error::LengthMismatch { got: 2, expected: 3, .. }));
         assert!(three().with_colors(vec![[1, 2, 3]; 3]).is_ok());
     }
 
     #[test]
     fn select_keeps_attributes_and_rejects_bad_index() {
-        let c = three()
-            .with_colors(vec![[1, 0, 0], [0, 1, 0], [0, 0, 1]])
-            .unwrap();
+        let c = three().with_colors(vec![[1, 0, 0], [0, 1, 0], [0, 0, 1]]).unwrap();
         let s = c.select(&[2, 0]).unwrap();
         assert_eq!(s.positions()[0], Point3::new(-1.0, 4.0, 0.5));
         assert_eq!(s.colors().unwrap(), &[[0, 0, 1], [1, 0, 0]]);
@@ -226,10 +179,8 @@ mod tests {
     #[test]
     fn transform_rotates_normals() {
         let c = three().with_normals(vec![Vector3::x(); 3]).unwrap();
-        let t = Isometry3::new(
-            Vector3::new(1.0, 0.0, 0.0),
-            Vector3::z() * std::f64::consts::FRAC_PI_2,
-        );
+        let t =
+            Isometry3::new(Vector3::new(1.0, 0.0, 0.0), Vector3::z() * std::f64::consts::FRAC_PI_2);
         let m = c.transformed(&t);
         assert!((m.normals().unwrap()[0] - Vector3::y()).norm() < 1e-6);
         assert!((m.positions()[1] - Point3::new(-1.0, 1.0, 3.0)).norm() < 1e-6);

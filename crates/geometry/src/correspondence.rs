@@ -60,14 +60,8 @@ impl MatchedPoints {
         let mut s = Vec::with_capacity(correspondences.len());
         let mut t = Vec::with_capacity(correspondences.len());
         for c in correspondences {
-            let ps = src
-                .positions()
-                .get(c.src as usize)
-                .ok_or_else(|| out_of_range(c.src))?;
-            let pt = tgt
-                .positions()
-                .get(c.tgt as usize)
-                .ok_or_else(|| out_of_range(c.tgt))?;
+            let ps = src.positions().get(c.src as usize).ok_or_else(|| out_of_range(c.src))?;
+            let pt = tgt.positions().get(c.tgt as usize).ok_or_else(|| out_of_range(c.tgt))?;
             s.push(ps.cast::<f64>());
             t.push(pt.cast::<f64>());
         }
@@ -96,10 +90,7 @@ impl MatchedPoints {
 
     /// The same matches with source and target exchanged.
     pub fn swapped(&self) -> Self {
-        Self {
-            src: self.tgt.clone(),
-            tgt: self.src.clone(),
-        }
+        Self { src: self.tgt.clone(), tgt: self.src.clone() }
     }
 
     /// The matches at `indices`, in that order.

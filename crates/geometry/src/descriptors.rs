@@ -83,10 +83,7 @@ impl Descriptors {
             }
             data.extend_from_slice(self.row(i as usize));
         }
-        Ok(Self {
-            dim: self.dim,
-            data,
-        })
+        Ok(Self { dim: self.dim, data })
     }
 }
 

@@ -33,10 +33,7 @@ pub struct FpfhConfig {
 impl FpfhConfig {
     /// Open3D's registration recipe: radius 5 voxels, 100 neighbours.
     pub fn for_voxel(voxel_m: f32) -> Self {
-        Self {
-            radius_m: 5.0 * voxel_m,
-            max_neighbors: 100,
-        }
+        Self { radius_m: 5.0 * voxel_m, max_neighbors: 100 }
     }
 }
 
@@ -54,10 +51,9 @@ pub fn compute_fpfh(cloud: &PointCloud, config: &FpfhConfig) -> Result<Descripto
             reason: "must be positive",
         });
     }
-    let normals = cloud.normals().ok_or(Error::MissingAttribute {
-        op: "compute_fpfh",
-        attribute: "normals",
-    })?;
+    let normals = cloud
+        .normals()
+        .ok_or(Error::MissingAttribute { op: "compute_fpfh", attribute: "normals" })?;
     let tree = KdTree3::new(cloud.positions())?;
     let positions = cloud.positions();
     // The neighbourhoods are needed twice (SPFH, then the weighted sum): search once.
@@ -269,31 +265,15 @@ mod tests {
         let mut worst_relative = 0f32;
         let mut total_l1 = 0f32;
         for i in 0..a.len() {
-            let diff: f32 = a
-                .row(i)
-                .iter()
-                .zip(b.row(i))
-                .map(|(x, y)| (x - y) * (x - y))
-                .sum::<f32>()
-                .sqrt();
+            let diff: f32 =
+                a.row(i).iter().zip(b.row(i)).map(|(x, y)| (x - y) * (x - y)).sum::<f32>().sqrt();
             let norm: f32 = a.row(i).iter().map(|x| x * x).sum::<f32>().sqrt();
             worst_relative = worst_relative.max(diff / norm);
-            total_l1 += a
-                .row(i)
-                .iter()
-                .zip(b.row(i))
-                .map(|(x, y)| (x - y).abs())
-                .sum::<f32>();
+            total_l1 += a.row(i).iter().zip(b.row(i)).map(|(x, y)| (x - y).abs()).sum::<f32>();
         }
         let mean_l1 = total_l1 / a.len() as f32;
-        assert!(
-            worst_relative < 0.05,
-            "worst relative change {worst_relative}"
-        );
-        assert!(
-            mean_l1 < 0.1,
-            "mean L1 change {mean_l1} (descriptors sum to 600)"
-        );
+        assert!(worst_relative < 0.05, "worst relative change {worst_relative}");
+        assert!(mean_l1 < 0.1, "mean L1 change {mean_l1} (descriptors sum to 600)");
     }
 
     #[test]
@@ -301,11 +281,7 @@ mod tests {
         let c = scene();
         let d = compute_fpfh(&c, &FpfhConfig::for_voxel(0.03)).unwrap();
         let dist = |a: &[f32], b: &[f32]| {
-            a.iter()
-                .zip(b)
-                .map(|(x, y)| (x - y) * (x - y))
-                .sum::<f32>()
-                .sqrt()
+            a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f32>().sqrt()
         };
         // Two plane points far from the sphere and the plane's edges, and a sphere point.
         let plane_a = 1250 + 8 * 40 + 8;

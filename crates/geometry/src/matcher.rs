@@ -34,11 +34,7 @@ impl MatcherConfig {
     /// The paper's protocol (../shared/SPEC.md §4.1): 5000 random points per cloud, mutual
     /// test.
     pub fn paper(seed: u64) -> Self {
-        Self {
-            max_points: Some(5000),
-            mutual: true,
-            seed,
-        }
+        Self { max_points: Some(5000), mutual: true, seed }
     }
 }
 
@@ -70,10 +66,7 @@ impl FeatureMatcher for MutualMatcher {
             .iter()
             .enumerate()
             .filter(|&(i, &j)| !self.config.mutual || nn.tgt_to_src[j as usize] == i as u32)
-            .map(|(i, &j)| Correspondence {
-                src: src_ids[i],
-                tgt: tgt_ids[j as usize],
-            })
+            .map(|(i, &j)| Correspondence { src: src_ids[i], tgt: tgt_ids[j as usize] })
             .collect())
     }
 }
@@ -89,10 +82,9 @@ fn random_subset(n: usize, max: Option<usize>, rng: &mut ChaCha8Rng) -> Result<V
         });
     }
     let mut ids: Vec<u32> = match max {
-        Some(m) if m < n => rand::seq::index::sample(rng, n, m)
-            .into_iter()
-            .map(|i| i as u32)
-            .collect(),
+        Some(m) if m < n => {
+            rand::seq::index::sample(rng, n, m).into_iter().map(|i| i as u32).collect()
+        }
         _ => (0..n as u32).collect(),
     };
     ids.sort_unstable();
@@ -134,9 +126,7 @@ pub fn nearest_both_ways(a: &Descriptors, b: &Descriptors) -> Result<BothWays> {
     }
     let (n, dim) = (b.len(), b.dim());
     let sq_norms = |d: &Descriptors| -> Vec<f32> {
-        (0..d.len())
-            .map(|i| d.row(i).iter().map(|v| v * v).sum())
-            .collect()
+        (0..d.len()).map(|i| d.row(i).iter().map(|v| v * v).sum()).collect()
     };
     let (na, nb) = (sq_norms(a), sq_norms(b));
     // Row-major n × dim is column-major dim × n: the transpose comes for free.
@@ -182,10 +172,7 @@ pub fn nearest_both_ways(a: &Descriptors, b: &Descriptors) -> Result<BothWays> {
             }
         }
     }
-    Ok(BothWays {
-        src_to_tgt,
-        tgt_to_src: best.into_iter().map(|(_, i)| i).collect(),
-    })
+    Ok(BothWays { src_to_tgt, tgt_to_src: best.into_iter().map(|(_, i)| i).collect() })
 }
 
 #[cfg(test)]
@@ -209,24 +196,16 @@ mod tests {
         let b = random_descriptors(500, 33, 2);
         let nn = nearest_both_ways(&a, &b).unwrap();
         for i in 0..a.len() {
-            let best = (0..b.len())
-                .map(|j| sq_dist(a.row(i), b.row(j)))
-                .fold(f32::INFINITY, f32::min);
+            let best =
+                (0..b.len()).map(|j| sq_dist(a.row(i), b.row(j))).fold(f32::INFINITY, f32::min);
             let got = sq_dist(a.row(i), b.row(nn.src_to_tgt[i] as usize));
-            assert!(
-                got - best <= 1e-4 * best.max(1.0),
-                "row {i}: {got} vs {best}"
-            );
+            assert!(got - best <= 1e-4 * best.max(1.0), "row {i}: {got} vs {best}");
         }
         for j in 0..b.len() {
-            let best = (0..a.len())
-                .map(|i| sq_dist(a.row(i), b.row(j)))
-                .fold(f32::INFINITY, f32::min);
+            let best =
+                (0..a.len()).map(|i| sq_dist(a.row(i), b.row(j))).fold(f32::INFINITY, f32::min);
             let got = sq_dist(a.row(nn.tgt_to_src[j] as usize), b.row(j));
-            assert!(
-                got - best <= 1e-4 * best.max(1.0),
-                "col {j}: {got} vs {best}"
-            );
+            assert!(got - best <= 1e-4 * best.max(1.0), "col {j}: {got} vs {best}");
         }
     }
 
@@ -241,11 +220,7 @@ mod tests {
             .flat_map(|&p| a.row(p).iter().map(|v| v + 1e-4).collect::<Vec<_>>())
             .collect();
         let b = Descriptors::new(32, data).unwrap();
-        let m = MutualMatcher::new(MatcherConfig {
-            max_points: None,
-            mutual: true,
-            seed: 0,
-        });
+        let m = MutualMatcher::new(MatcherConfig { max_points: None, mutual: true, seed: 0 });
         let c = m.match_features(&a, &b).unwrap();
         assert_eq!(c.len(), 1000);
         assert!(c.iter().all(|c| perm[c.tgt as usize] == c.src as usize));
@@ -255,18 +230,12 @@ mod tests {
     fn subsamples_and_is_seeded() {
         let a = random_descriptors(3000, 8, 5);
         let b = random_descriptors(3000, 8, 6);
-        let m = MutualMatcher::new(MatcherConfig {
-            max_points: Some(1000),
-            mutual: false,
-            seed: 9,
-        });
+        let m =
+            MutualMatcher::new(MatcherConfig { max_points: Some(1000), mutual: false, seed: 9 });
         let c1 = m.match_features(&a, &b).unwrap();
         assert_eq!(c1.len(), 1000);
         assert_eq!(c1, m.match_features(&a, &b).unwrap());
-        let mutual = MutualMatcher::new(MatcherConfig {
-            mutual: true,
-            ..MatcherConfig::paper(9)
-        });
+        let mutual = MutualMatcher::new(MatcherConfig { mutual: true, ..MatcherConfig::paper(9) });
         assert!(mutual.match_features(&a, &b).unwrap().len() < 3000);
     }
 
@@ -275,9 +244,6 @@ mod tests {
         let m = MutualMatcher::new(MatcherConfig::paper(0));
         let a = random_descriptors(10, 8, 1);
         assert!(m.match_features(&a, &random_descriptors(10, 9, 1)).is_err());
-        assert!(
-            m.match_features(&a, &Descriptors::new(8, vec![]).unwrap())
-                .is_err()
-        );
+        assert!(m.match_features(&a, &Descriptors::new(8, vec![]).unwrap()).is_err());
     }
 }

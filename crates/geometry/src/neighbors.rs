@@ -24,9 +24,7 @@ pub struct KdTree3 {
 
 impl std::fmt::Debug for KdTree3 {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("KdTree3")
-            .field("len", &self.len)
-            .finish_non_exhaustive()
+        f.debug_struct("KdTree3").field("len", &self.len).finish_non_exhaustive()
     }
 }
 
@@ -38,11 +36,7 @@ impl KdTree3 {
     /// non-finite coordinate or more than `u32::MAX` points.
     pub fn new(points: &[Point3<f32>]) -> Result<Self> {
         if points.is_empty() {
-            return Err(Error::TooFewPoints {
-                op: "KdTree3::new",
-                needed: 1,
-                got: 0,
-            });
+            return Err(Error::TooFewPoints { op: "KdTree3::new", needed: 1, got: 0 });
         }
         if u32::try_from(points.len()).is_err() {
             return Err(Error::InvalidParameter {
@@ -68,10 +62,7 @@ impl KdTree3 {
                 value: points.len().to_string(),
                 reason: "the KD-tree could not be built from these points",
             })?;
-        Ok(Self {
-            tree,
-            len: points.len(),
-        })
+        Ok(Self { tree, len: points.len() })
     }
 
     /// Number of indexed points.
@@ -86,15 +77,8 @@ impl KdTree3 {
 
     /// The nearest indexed point to `q`.
     pub fn nearest(&self, q: &Point3<f32>) -> Neighbor {
-        let r = self
-            .tree
-            .query(&[q.x, q.y, q.z])
-            .nearest_one::<SquaredEuclidean<f32>>()
-            .execute();
-        Neighbor {
-            index: r.item,
-            distance_sq: r.distance,
-        }
+        let r = self.tree.query(&[q.x, q.y, q.z]).nearest_one::<SquaredEuclidean<f32>>().execute();
+        Neighbor { index: r.item, distance_sq: r.distance }
     }
 
     /// The `k` nearest indexed points to `q`, closest first (fewer if the tree is smaller).
@@ -107,10 +91,7 @@ impl KdTree3 {
             .nearest_n::<SquaredEuclidean<f32>>(k)
             .execute()
             .into_iter()
-            .map(|r| Neighbor {
-                index: r.item,
-                distance_sq: r.distance,
-            })
+            .map(|r| Neighbor { index: r.item, distance_sq: r.distance })
             .collect()
     }
 
@@ -126,10 +107,7 @@ impl KdTree3 {
             .within(radius_m * radius_m)
             .execute()
             .into_iter()
-            .map(|r| Neighbor {
-                index: r.item,
-                distance_sq: r.distance,
-            })
+            .map(|r| Neighbor { index: r.item, distance_sq: r.distance })
             .collect()
     }
 
@@ -141,10 +119,7 @@ impl KdTree3 {
             .unsorted()
             .execute()
             .into_iter()
-            .map(|r| Neighbor {
-                index: r.item,
-                distance_sq: r.distance,
-            })
+            .map(|r| Neighbor { index: r.item, distance_sq: r.distance })
             .collect()
     }
 }
@@ -159,22 +134,13 @@ mod tests {
     fn random_points(n: usize, seed: u64) -> Vec<Point3<f32>> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         (0..n)
-            .map(|_| {
-                Point3::new(
-                    rng.random::<f32>(),
-                    rng.random::<f32>(),
-                    rng.random::<f32>(),
-                )
-            })
+            .map(|_| Point3::new(rng.random::<f32>(), rng.random::<f32>(), rng.random::<f32>()))
             .collect()
     }
 
     fn brute_force(points: &[Point3<f32>], q: &Point3<f32>) -> Vec<(u32, f32)> {
-        let mut d: Vec<(u32, f32)> = points
-            .iter()
-            .enumerate()
-            .map(|(i, p)| (i as u32, (p - q).norm_squared()))
-            .collect();
+        let mut d: Vec<(u32, f32)> =
+            points.iter().enumerate().map(|(i, p)| (i as u32, (p - q).norm_squared())).collect();
         d.sort_by(|a, b| a.1.total_cmp(&b.1));
         d
     }
@@ -190,17 +156,11 @@ mod tests {
             let expect: Vec<u32> = oracle[..10].iter().map(|o| o.0).collect();
             assert_eq!(k, expect);
             let r = 0.1f32;
-            let mut within: Vec<u32> = tree
-                .within_unsorted(&q, r)
-                .iter()
-                .map(|n| n.index)
-                .collect();
+            let mut within: Vec<u32> =
+                tree.within_unsorted(&q, r).iter().map(|n| n.index).collect();
             within.sort_unstable();
-            let mut expect: Vec<u32> = oracle
-                .iter()
-                .filter(|o| o.1 <= r * r)
-                .map(|o| o.0)
-                .collect();
+            let mut expect: Vec<u32> =
+                oracle.iter().filter(|o| o.1 <= r * r).map(|o| o.0).collect();
             expect.sort_unstable();
             assert_eq!(within, expect);
             let hybrid = tree.nearest_k_within(&q, 5, r);

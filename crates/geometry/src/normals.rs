@@ -70,10 +70,7 @@ pub fn estimate_normals(
             expected: cloud.len(),
         });
     }
-    let centroid = cloud
-        .centroid()
-        .map(|c| c.cast::<f32>())
-        .unwrap_or_else(Point3::origin);
+    let centroid = cloud.centroid().map(|c| c.cast::<f32>()).unwrap_or_else(Point3::origin);
     let viewpoint = match config.orientation {
         NormalOrientation::TowardsViewpoint(v) => v,
         NormalOrientation::TowardsCentroid => centroid,
@@ -115,10 +112,7 @@ fn pca_normal<'a>(points: impl Iterator<Item = &'a Point3<f32>> + Clone) -> Vect
         .eigenvalues
         .iter()
         .enumerate()
-        .fold(
-            (0, f64::INFINITY),
-            |best, (k, &v)| if v < best.1 { (k, v) } else { best },
-        );
+        .fold((0, f64::INFINITY), |best, (k, &v)| if v < best.1 { (k, v) } else { best });
     let n = eig.eigenvectors.column(k).into_owned().cast::<f32>();
     n.try_normalize(1e-12).unwrap_or_else(Vector3::z)
 }
@@ -168,11 +162,7 @@ mod tests {
             for j in 0..80 {
                 let th = std::f32::consts::PI * (i as f32 + 0.5) / 40.0;
                 let ph = 2.0 * std::f32::consts::PI * j as f32 / 80.0;
-                pts.push(Point3::new(
-                    th.sin() * ph.cos(),
-                    th.sin() * ph.sin(),
-                    th.cos(),
-                ));
+                pts.push(Point3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos()));
             }
         }
         let c = PointCloud::new(pts);
@@ -189,10 +179,7 @@ mod tests {
         let tree = KdTree3::new(&c.positions()[..10]).unwrap();
         assert!(estimate_normals(&c, &tree, &NormalConfig::for_voxel(0.01)).is_err());
         let tree = KdTree3::new(c.positions()).unwrap();
-        let bad = NormalConfig {
-            radius_m: -1.0,
-            ..NormalConfig::for_voxel(0.01)
-        };
+        let bad = NormalConfig { radius_m: -1.0, ..NormalConfig::for_voxel(0.01) };
         assert!(estimate_normals(&c, &tree, &bad).is_err());
     }
 }

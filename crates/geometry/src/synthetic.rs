@@ -76,19 +76,12 @@ impl IndoorScene {
             .collect();
         let cylinders = (0..rng.random_range(2..5))
             .map(|_| SceneCylinder {
-                axis_xy: [
-                    rng.random_range(0.6..room.x - 0.6),
-                    rng.random_range(0.6..room.y - 0.6),
-                ],
+                axis_xy: [rng.random_range(0.6..room.x - 0.6), rng.random_range(0.6..room.y - 0.6)],
                 radius_m: rng.random_range(0.08..0.3),
                 z_range_m: [0.0, rng.random_range(0.5..room.z)],
             })
             .collect();
-        Self {
-            room_size_m: room,
-            boxes,
-            cylinders,
-        }
+        Self { room_size_m: room, boxes, cylinders }
     }
 
     /// Distance along the unit ray `(origin, dir)` to the nearest surface, if any.
@@ -251,11 +244,7 @@ impl DepthCamera {
             })
             .collect();
         if points.is_empty() {
-            return Err(Error::TooFewPoints {
-                op: "DepthCamera::scan",
-                needed: 1,
-                got: 0,
-            });
+            return Err(Error::TooFewPoints { op: "DepthCamera::scan", needed: 1, got: 0 });
         }
         Ok(PointCloud::new(points))
     }
@@ -272,16 +261,10 @@ fn standard_normal(rng: &mut ChaCha8Rng) -> f64 {
 /// (world z up).
 pub fn look_at(eye: Point3<f64>, target: Point3<f64>) -> Isometry3<f64> {
     let z = (target - eye).normalize();
-    let x = z
-        .cross(&Vector3::z())
-        .try_normalize(1e-9)
-        .unwrap_or_else(Vector3::x);
+    let x = z.cross(&Vector3::z()).try_normalize(1e-9).unwrap_or_else(Vector3::x);
     let y = z.cross(&x);
     let r = Rotation3::from_basis_unchecked(&[x, y, z]);
-    Isometry3::from_parts(
-        Translation3::from(eye.coords),
-        UnitQuaternion::from_rotation_matrix(&r),
-    )
+    Isometry3::from_parts(Translation3::from(eye.coords), UnitQuaternion::from_rotation_matrix(&r))
 }
 
 /// A uniformly random rotation (Shoemake's method) from `rng`.
@@ -335,11 +318,7 @@ pub fn demo_pair(seed: u64) -> Result<ScanPair> {
     let t_src_from_a = Isometry3::from_parts(Translation3::identity(), spin);
     let src = scan_a.transformed(&t_src_from_a);
     let t_tgt_from_src = t_world_from_b.inverse() * t_world_from_a * t_src_from_a.inverse();
-    Ok(ScanPair {
-        src,
-        tgt,
-        t_tgt_from_src,
-    })
+    Ok(ScanPair { src, tgt, t_tgt_from_src })
 }
 
 #[cfg(test)]
@@ -354,11 +333,8 @@ mod tests {
         // Under the true pose, most source points have a target point within 3 cm.
         let moved = pair.src.transformed(&pair.t_tgt_from_src);
         let tree = KdTree3::new(pair.tgt.positions()).unwrap();
-        let close = moved
-            .positions()
-            .iter()
-            .filter(|p| tree.nearest(p).distance_sq < 0.03 * 0.03)
-            .count();
+        let close =
+            moved.positions().iter().filter(|p| tree.nearest(p).distance_sq < 0.03 * 0.03).count();
         let overlap = close as f64 / moved.len() as f64;
         assert!(overlap > 0.3 && overlap < 0.95, "overlap {overlap}");
         // The extra spin makes the identity a bad guess.
@@ -373,9 +349,7 @@ mod tests {
             boxes: vec![],
             cylinders: vec![],
         };
-        let t = scene
-            .cast(&Point3::new(1.0, 2.0, 1.0), &-Vector3::z())
-            .unwrap();
+        let t = scene.cast(&Point3::new(1.0, 2.0, 1.0), &-Vector3::z()).unwrap();
         assert!((t - 1.0).abs() < 1e-12);
         let with_box = IndoorScene {
             boxes: vec![SceneBox {
@@ -385,9 +359,7 @@ mod tests {
             }],
             ..scene
         };
-        let t = with_box
-            .cast(&Point3::new(1.0, 2.0, 0.5), &Vector3::x())
-            .unwrap();
+        let t = with_box.cast(&Point3::new(1.0, 2.0, 0.5), &Vector3::x()).unwrap();
         assert!((t - 1.5).abs() < 1e-12);
     }
 
@@ -396,13 +368,7 @@ mod tests {
         let a = demo_pair(3).unwrap();
         let b = demo_pair(3).unwrap();
         assert_eq!(a.src, b.src);
-        let bad = DepthCamera {
-            resolution: [0, 10],
-            ..DepthCamera::kinect_like()
-        };
-        assert!(
-            bad.scan(&IndoorScene::random(1), &Isometry3::identity(), 0)
-                .is_err()
-        );
+        let bad = DepthCamera { resolution: [0, 10], ..DepthCamera::kinect_like() };
+        assert!(bad.scan(&IndoorScene::random(1), &Isometry3::identity(), 0).is_err());
     }
 }

@@ -9,10 +9,10 @@ use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuatern
 
 use crate::error::{Error, Result};
 
-/// Largest deviation from orthonormality (‖RᵀR − I‖∞) accepted when reading a rotation; text
-/// files commonly print 9 significant digits, so 1e-4 leaves a wide margin without letting a
-/// scaled or sheared matrix through.
-pub const ORTHONORMAL_TOLERANCE: f64 = 1e-4;
+/// Largest deviation from orthonormality (‖RᵀR − I‖∞) accepted when reading a rotation.
+/// Published ground truth is not exact: 3DMatch's `gt.log` has rotations off by 1.2e-4, so
+/// 1e-3 accepts real files while still rejecting a 1 % scale or any shear worth the name.
+pub const ORTHONORMAL_TOLERANCE: f64 = 1e-3;
 
 /// Interprets a homogeneous 4×4 matrix as a rigid transform.
 ///
@@ -47,10 +47,7 @@ pub fn isometry_from_matrix(m: &Matrix4<f64>) -> Result<Isometry3<f64>> {
     }
     let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&r));
     let t = m.fixed_view::<3, 1>(0, 3);
-    Ok(Isometry3::from_parts(
-        Translation3::new(t[0], t[1], t[2]),
-        rotation,
-    ))
+    Ok(Isometry3::from_parts(Translation3::new(t[0], t[1], t[2]), rotation))
 }
 
 /// The transform as four rows of four numbers, the layout of `T_*.txt` files and of the CLI's
@@ -93,7 +90,7 @@ mod tests {
     #[test]
     fn rejects_scaled_reflected_and_projective_matrices() {
         let mut scaled = Matrix4::identity();
-        scaled[(0, 0)] = 1.1;
+        scaled[(0, 0)] = 1.01;
         assert!(isometry_from_matrix(&scaled).is_err());
         let mut reflection = Matrix4::identity();
         reflection[(2, 2)] = -1.0;

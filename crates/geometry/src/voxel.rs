@@ -63,11 +63,7 @@ pub fn voxelize(cloud: &PointCloud, voxel_m: f32, mode: VoxelMode) -> Result<Vox
         });
     }
     if cloud.is_empty() {
-        return Err(Error::TooFewPoints {
-            op: "voxelize",
-            needed: 1,
-            got: 0,
-        });
+        return Err(Error::TooFewPoints { op: "voxelize", needed: 1, got: 0 });
     }
     if u32::try_from(cloud.len()).is_err() {
         return Err(Error::InvalidParameter {
@@ -77,11 +73,7 @@ pub fn voxelize(cloud: &PointCloud, voxel_m: f32, mode: VoxelMode) -> Result<Vox
             reason: "more than u32::MAX points",
         });
     }
-    if cloud
-        .positions()
-        .iter()
-        .any(|p| !p.iter().all(|v| v.is_finite()))
-    {
+    if cloud.positions().iter().any(|p| !p.iter().all(|v| v.is_finite())) {
         return Err(Error::InvalidParameter {
             op: "voxelize",
             name: "cloud",
@@ -89,19 +81,11 @@ pub fn voxelize(cloud: &PointCloud, voxel_m: f32, mode: VoxelMode) -> Result<Vox
             reason: "every coordinate must be finite",
         });
     }
-    let coords: Vec<[i64; 3]> = cloud
-        .positions()
-        .par_iter()
-        .map(|p| voxel_coord(p, voxel_m))
-        .collect();
-    let (lo, hi) = coords
-        .iter()
-        .fold(([i64::MAX; 3], [i64::MIN; 3]), |(lo, hi), c| {
-            (
-                std::array::from_fn(|a| lo[a].min(c[a])),
-                std::array::from_fn(|a| hi[a].max(c[a])),
-            )
-        });
+    let coords: Vec<[i64; 3]> =
+        cloud.positions().par_iter().map(|p| voxel_coord(p, voxel_m)).collect();
+    let (lo, hi) = coords.iter().fold(([i64::MAX; 3], [i64::MIN; 3]), |(lo, hi), c| {
+        (std::array::from_fn(|a| lo[a].min(c[a])), std::array::from_fn(|a| hi[a].max(c[a])))
+    });
     if (0..3).any(|a| hi[a] - lo[a] >= MAX_VOXEL_SPAN) {
         return Err(Error::InvalidParameter {
             op: "voxelize",
@@ -116,11 +100,8 @@ pub fn voxelize(cloud: &PointCloud, voxel_m: f32, mode: VoxelMode) -> Result<Vox
     };
     // (key, input index): unique, so an unstable sort is deterministic and keeps input order
     // within a voxel.
-    let mut keyed: Vec<(u64, u32)> = coords
-        .par_iter()
-        .enumerate()
-        .map(|(i, c)| (pack(c), i as u32))
-        .collect();
+    let mut keyed: Vec<(u64, u32)> =
+        coords.par_iter().enumerate().map(|(i, c)| (pack(c), i as u32)).collect();
     keyed.par_sort_unstable();
 
     let mut starts: Vec<usize> = Vec::new();
@@ -137,28 +118,18 @@ pub fn voxelize(cloud: &PointCloud, voxel_m: f32, mode: VoxelMode) -> Result<Vox
         }
     }
     let representative: Vec<u32> = starts.iter().map(|&s| keyed[s].1).collect();
-    let out_coords: Vec<[i32; 3]> = representative
-        .iter()
-        .map(|&i| coords[i as usize].map(|v| v as i32))
-        .collect();
+    let out_coords: Vec<[i32; 3]> =
+        representative.iter().map(|&i| coords[i as usize].map(|v| v as i32)).collect();
     let out_cloud = match mode {
         VoxelMode::Representative => cloud.select(&representative)?,
         VoxelMode::Mean => mean_per_voxel(cloud, &keyed, &starts)?,
     };
     debug_assert_eq!(out_cloud.len(), n_voxels);
-    Ok(Voxelized {
-        cloud: out_cloud,
-        coords: out_coords,
-        point_to_voxel,
-        representative,
-    })
+    Ok(Voxelized { cloud: out_cloud, coords: out_coords, point_to_voxel, representative })
 }
 
 fn voxel_ranges(starts: &[usize], total: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
-    starts
-        .iter()
-        .enumerate()
-        .map(move |(v, &s)| s..starts.get(v + 1).copied().unwrap_or(total))
+    starts.iter().enumerate().map(move |(v, &s)| s..starts.get(v + 1).copied().unwrap_or(total))
 }
 
 fn mean_per_voxel(
@@ -185,8 +156,7 @@ fn mean_per_voxel(
             .map(|r| {
                 let sum = members(r).fold(Vector3::<f32>::zeros(), |acc, i| acc + normals[i]);
                 // Opposite normals can cancel; fall back to the representative's.
-                sum.try_normalize(1e-12)
-                    .unwrap_or(normals[keyed[r.start].1 as usize])
+                sum.try_normalize(1e-12).unwrap_or(normals[keyed[r.start].1 as usize])
             })
             .collect();
         out.set_normals(mean_normals)?;
@@ -215,12 +185,7 @@ mod tests {
     use super::*;
 
     fn cloud(points: &[[f32; 3]]) -> PointCloud {
-        PointCloud::new(
-            points
-                .iter()
-                .map(|p| Point3::new(p[0], p[1], p[2]))
-                .collect(),
-        )
+        PointCloud::new(points.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect())
     }
 
     #[test]
@@ -235,12 +200,7 @@ mod tests {
 
     #[test]
     fn mean_mode_averages_and_maps_every_point() {
-        let c = cloud(&[
-            [0.0, 0.0, 0.0],
-            [0.2, 0.0, 0.0],
-            [5.0, 5.0, 5.0],
-            [0.1, 0.3, 0.0],
-        ]);
+        let c = cloud(&[[0.0, 0.0, 0.0], [0.2, 0.0, 0.0], [5.0, 5.0, 5.0], [0.1, 0.3, 0.0]]);
         let v = voxelize(&c, 1.0, VoxelMode::Mean).unwrap();
         assert_eq!(v.cloud.len(), 2);
         let near = v.point_to_voxel[0] as usize;
@@ -262,13 +222,7 @@ mod tests {
     #[test]
     fn output_is_independent_of_input_order_in_mean_mode() {
         let pts: Vec<[f32; 3]> = (0..500)
-            .map(|i| {
-                [
-                    (i % 7) as f32 * 0.31,
-                    (i % 11) as f32 * 0.17,
-                    (i % 5) as f32 * 0.53,
-                ]
-            })
+            .map(|i| [(i % 7) as f32 * 0.31, (i % 11) as f32 * 0.17, (i % 5) as f32 * 0.53])
             .collect();
         let mut rev = pts.clone();
         rev.reverse();

@@ -158,28 +158,19 @@ impl Refiner for Icp {
         const OP: &str = "Icp::refine";
         let config = &self.config;
         if src.is_empty() {
-            return Err(Error::EmptyCloud {
-                op: OP,
-                which: "source",
-            });
+            return Err(Error::EmptyCloud { op: OP, which: "source" });
         }
         if tgt.is_empty() {
-            return Err(Error::EmptyCloud {
-                op: OP,
-                which: "target",
-            });
+            return Err(Error::EmptyCloud { op: OP, which: "target" });
         }
         let normals = match config.method {
             IcpMethod::PointToPoint => None,
-            IcpMethod::PointToPlane => Some(tgt.normals().ok_or(Error::MissingAttribute {
-                op: OP,
-                attribute: "target normals",
-            })?),
+            IcpMethod::PointToPlane => Some(
+                tgt.normals()
+                    .ok_or(Error::MissingAttribute { op: OP, attribute: "target normals" })?,
+            ),
         };
-        if let Some(bad) = normals
-            .into_iter()
-            .flatten()
-            .find(|n| !n.iter().all(|v| v.is_finite()))
+        if let Some(bad) = normals.into_iter().flatten().find(|n| !n.iter().all(|v| v.is_finite()))
         {
             return Err(Error::InvalidInput {
                 op: OP,
@@ -196,11 +187,7 @@ impl Refiner for Icp {
                 reason: "pairs are indexed by u32: at most u32::MAX points",
             });
         }
-        if let Some(bad) = src
-            .positions()
-            .iter()
-            .find(|p| !p.iter().all(|v| v.is_finite()))
-        {
+        if let Some(bad) = src.positions().iter().find(|p| !p.iter().all(|v| v.is_finite())) {
             return Err(Error::InvalidInput {
                 op: OP,
                 name: "source point",
@@ -252,13 +239,7 @@ impl Refiner for Icp {
             }
         }
         tracing::debug!(iterations, converged, fitness, rmse, "icp finished");
-        Ok(Refinement {
-            t_tgt_from_src: t,
-            converged,
-            iterations,
-            fitness,
-            inlier_rmse_m: rmse,
-        })
+        Ok(Refinement { t_tgt_from_src: t, converged, iterations, fitness, inlier_rmse_m: rmse })
     }
 }
 
@@ -300,24 +281,15 @@ impl Problem<'_> {
             return (0.0, 0.0);
         }
         let sum: f64 = pairs.iter().map(|p| p.2).sum();
-        (
-            pairs.len() as f64 / self.src.len() as f64,
-            (sum / pairs.len() as f64).sqrt(),
-        )
+        (pairs.len() as f64 / self.src.len() as f64, (sum / pairs.len() as f64).sqrt())
     }
 
     fn point_to_point_step(&self, t: &Isometry3<f64>, pairs: &[Pair]) -> Option<Isometry3<f64>> {
         if pairs.len() < 3 {
             return None;
         }
-        let p: Vec<_> = pairs
-            .iter()
-            .map(|&(i, _, _)| t * self.src[i as usize])
-            .collect();
-        let q: Vec<_> = pairs
-            .iter()
-            .map(|&(_, j, _)| self.tgt[j as usize].cast::<f64>())
-            .collect();
+        let p: Vec<_> = pairs.iter().map(|&(i, _, _)| t * self.src[i as usize]).collect();
+        let q: Vec<_> = pairs.iter().map(|&(_, j, _)| self.tgt[j as usize].cast::<f64>()).collect();
         fit_unchecked("icp point-to-point", &p, &q, None).ok()
     }
 
@@ -331,14 +303,9 @@ impl Problem<'_> {
         if pairs.len() < 6 {
             return None;
         }
-        let mapped: Vec<_> = pairs
-            .iter()
-            .map(|&(i, _, _)| t * self.src[i as usize])
-            .collect();
-        let centroid = mapped
-            .iter()
-            .fold(Vector3::zeros(), |acc, p| acc + p.coords)
-            / mapped.len() as f64;
+        let mapped: Vec<_> = pairs.iter().map(|&(i, _, _)| t * self.src[i as usize]).collect();
+        let centroid =
+            mapped.iter().fold(Vector3::zeros(), |acc, p| acc + p.coords) / mapped.len() as f64;
         let mut a = Matrix6::<f64>::zeros();
         let mut g = Vector6::<f64>::zeros();
         for (p, &(_, j, _)) in mapped.iter().zip(pairs) {
@@ -351,10 +318,7 @@ impl Problem<'_> {
             g += jac * r;
         }
         let rhs = -g;
-        let x = a
-            .cholesky()
-            .map(|c| c.solve(&rhs))
-            .or_else(|| a.lu().solve(&rhs))?;
+        let x = a.cholesky().map(|c| c.solve(&rhs)).or_else(|| a.lu().solve(&rhs))?;
         if !x.iter().all(|v| v.is_finite()) {
             return None;
         }
@@ -362,10 +326,7 @@ impl Problem<'_> {
         let step = Vector3::new(x[3], x[4], x[5]);
         // p' = R (p − c) + c + step.
         let translation = centroid - rotation * centroid + step;
-        Some(Isometry3::from_parts(
-            Translation3::from(translation),
-            rotation,
-        ))
+        Some(Isometry3::from_parts(Translation3::from(translation), rotation))
     }
 }
 
@@ -394,10 +355,7 @@ mod tests {
     }
 
     fn refine(config: IcpConfig, src: &PointCloud, tgt: &PointCloud) -> Refinement {
-        Icp::new(config)
-            .unwrap()
-            .refine(src, tgt, &Isometry3::identity())
-            .unwrap()
+        Icp::new(config).unwrap().refine(src, tgt, &Isometry3::identity()).unwrap()
     }
 
     #[test]
@@ -406,18 +364,13 @@ mod tests {
         let (src, tgt) = surface_pair(&truth);
         let mut iterations = Vec::new();
         for method in [IcpMethod::PointToPoint, IcpMethod::PointToPlane] {
-            let config = IcpConfig {
-                method,
-                max_iterations: 200,
-                ..IcpConfig::point_to_point(0.2)
-            };
+            let config =
+                IcpConfig { method, max_iterations: 200, ..IcpConfig::point_to_point(0.2) };
             let r = refine(config, &src, &tgt);
             let rot = rotation_error_deg(&r.t_tgt_from_src, &truth);
             let trans = translation_error_m(&r.t_tgt_from_src, &truth);
-            let context = format!(
-                "{method:?}: {rot:.4}°, {trans:.5} m, {} iterations",
-                r.iterations
-            );
+            let context =
+                format!("{method:?}: {rot:.4}°, {trans:.5} m, {} iterations", r.iterations);
             assert!(r.converged, "{context}");
             assert!(rot < 0.1 && trans < 0.001, "{context}");
             assert!(r.fitness > 0.99 && r.inlier_rmse_m < 0.001, "{context}");
@@ -473,10 +426,7 @@ mod tests {
         let icp = Icp::new(IcpConfig::point_to_plane(0.2)).unwrap();
         assert!(matches!(
             icp.refine(&src, &bare, &Isometry3::identity()),
-            Err(Error::MissingAttribute {
-                attribute: "target normals",
-                ..
-            })
+            Err(Error::MissingAttribute { attribute: "target normals", .. })
         ));
         // Point-to-point does not need them.
         let r = refine(IcpConfig::point_to_point(0.2), &src, &bare);
@@ -491,27 +441,15 @@ mod tests {
         let empty = PointCloud::default();
         assert!(matches!(
             icp.refine(&empty, &tgt, &id),
-            Err(Error::EmptyCloud {
-                which: "source",
-                ..
-            })
+            Err(Error::EmptyCloud { which: "source", .. })
         ));
         assert!(matches!(
             icp.refine(&src, &empty, &id),
-            Err(Error::EmptyCloud {
-                which: "target",
-                ..
-            })
+            Err(Error::EmptyCloud { which: "target", .. })
         ));
         let nan = PointCloud::new(vec![Point3::new(f32::NAN, 0.0, 0.0)]);
-        assert!(matches!(
-            icp.refine(&nan, &tgt, &id),
-            Err(Error::InvalidInput { .. })
-        ));
-        assert!(matches!(
-            icp.refine(&src, &nan, &id),
-            Err(Error::Geometry(_))
-        ));
+        assert!(matches!(icp.refine(&nan, &tgt, &id), Err(Error::InvalidInput { .. })));
+        assert!(matches!(icp.refine(&src, &nan, &id), Err(Error::Geometry(_))));
         let mut bad_init = id;
         bad_init.translation.x = f64::NAN;
         assert!(icp.refine(&src, &tgt, &bad_init).is_err());
@@ -521,10 +459,7 @@ mod tests {
     fn no_overlap_stops_without_converging() {
         let (src, tgt) = surface_pair(&small_motion());
         let far = Isometry3::translation(100.0, 0.0, 0.0);
-        for config in [
-            IcpConfig::point_to_point(0.2),
-            IcpConfig::point_to_plane(0.2),
-        ] {
+        for config in [IcpConfig::point_to_point(0.2), IcpConfig::point_to_plane(0.2)] {
             let r = Icp::new(config).unwrap().refine(&src, &tgt, &far).unwrap();
             assert!(!r.converged);
             assert_eq!(r.iterations, 0);
@@ -540,20 +475,11 @@ mod tests {
         let bad = [
             IcpConfig::point_to_plane(0.0),
             IcpConfig::point_to_plane(f64::INFINITY),
-            IcpConfig {
-                relative_fitness: -1.0,
-                ..IcpConfig::point_to_plane(0.05)
-            },
-            IcpConfig {
-                relative_rmse: f64::NAN,
-                ..IcpConfig::point_to_plane(0.05)
-            },
+            IcpConfig { relative_fitness: -1.0, ..IcpConfig::point_to_plane(0.05) },
+            IcpConfig { relative_rmse: f64::NAN, ..IcpConfig::point_to_plane(0.05) },
         ];
         for config in bad {
-            assert!(matches!(
-                config.validate(),
-                Err(Error::InvalidConfig { .. })
-            ));
+            assert!(matches!(config.validate(), Err(Error::InvalidConfig { .. })));
             assert!(Icp::new(config).is_err());
         }
     }

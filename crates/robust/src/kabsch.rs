@@ -81,25 +81,12 @@ pub fn kabsch_weighted(
 
 fn check_points(op: &'static str, src: &[Point3<f64>], tgt: &[Point3<f64>]) -> Result<()> {
     if src.len() != tgt.len() {
-        return Err(Error::LengthMismatch {
-            op,
-            what: "tgt",
-            got: tgt.len(),
-            expected: src.len(),
-        });
+        return Err(Error::LengthMismatch { op, what: "tgt", got: tgt.len(), expected: src.len() });
     }
     if src.len() < 3 {
-        return Err(Error::TooFewCorrespondences {
-            op,
-            needed: 3,
-            got: src.len(),
-        });
+        return Err(Error::TooFewCorrespondences { op, needed: 3, got: src.len() });
     }
-    if let Some(bad) = src
-        .iter()
-        .chain(tgt)
-        .find(|p| !p.iter().all(|v| v.is_finite()))
-    {
+    if let Some(bad) = src.iter().chain(tgt).find(|p| !p.iter().all(|v| v.is_finite())) {
         return Err(Error::InvalidInput {
             op,
             name: "point",
@@ -137,10 +124,7 @@ pub(crate) fn fit_unchecked(
         }
     }
     if total <= 0.0 {
-        return Err(Error::Degenerate {
-            op,
-            reason: "the weights sum to zero",
-        });
+        return Err(Error::Degenerate { op, reason: "the weights sum to zero" });
     }
     let centroid_src = sum_src / total;
     let centroid_tgt = sum_tgt / total;
@@ -165,19 +149,12 @@ pub(crate) fn fit_unchecked(
     if rms_src <= COINCIDENCE_TOLERANCE * magnitude_src
         || rms_tgt <= COINCIDENCE_TOLERANCE * magnitude_tgt
     {
-        return Err(Error::Degenerate {
-            op,
-            reason: "the points are coincident",
-        });
+        return Err(Error::Degenerate { op, reason: "the points are coincident" });
     }
 
-    let degenerate_svd = Error::Degenerate {
-        op,
-        reason: "the SVD of the cross-covariance did not converge",
-    };
-    let svd = h
-        .try_svd(true, true, f64::EPSILON, SVD_MAX_ITERATIONS)
-        .ok_or(degenerate_svd)?;
+    let degenerate_svd =
+        Error::Degenerate { op, reason: "the SVD of the cross-covariance did not converge" };
+    let svd = h.try_svd(true, true, f64::EPSILON, SVD_MAX_ITERATIONS).ok_or(degenerate_svd)?;
     let sigma = svd.singular_values;
     // `try_svd` sorts the singular values in decreasing order.
     if sigma[1] <= RANK_TOLERANCE * sigma[0] {
@@ -187,10 +164,7 @@ pub(crate) fn fit_unchecked(
         });
     }
     let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
-        return Err(Error::Degenerate {
-            op,
-            reason: "the SVD returned no singular vectors",
-        });
+        return Err(Error::Degenerate { op, reason: "the SVD returned no singular vectors" });
     };
     let v = v_t.transpose();
     let d = (v * u.transpose()).determinant().signum();
@@ -200,10 +174,7 @@ pub(crate) fn fit_unchecked(
     // these transforms many times (ICP).
     let rotation = UnitQuaternion::new_normalize(rotation.into_inner());
     let translation = centroid_tgt - rotation * centroid_src;
-    Ok(Isometry3::from_parts(
-        Translation3::from(translation),
-        rotation,
-    ))
+    Ok(Isometry3::from_parts(Translation3::from(translation), rotation))
 }
 
 #[cfg(test)]
@@ -257,20 +228,14 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         let offset = Vector3::new(4.5e5, 5.3e6, 300.0);
         let truth = random_isometry(&mut rng, 1.0);
-        let src: Vec<_> = random_points(&mut rng, 100)
-            .into_iter()
-            .map(|p| p + offset)
-            .collect();
+        let src: Vec<_> = random_points(&mut rng, 100).into_iter().map(|p| p + offset).collect();
         let tgt: Vec<_> = src.iter().map(|p| truth * p).collect();
         let est = kabsch(&src, &tgt).unwrap();
         // Centred coordinates keep ~1e-10 m of the 5e6 m inputs, so the rotation is good to
         // ~1e-10 rad; the translation then carries that error times the 5e6 m lever arm, so
         // compare the mapped points instead.
         assert!(angle_rad(&est, &truth) < 1e-9);
-        let worst = src
-            .iter()
-            .map(|p| (est * p - truth * p).norm())
-            .fold(0.0, f64::max);
+        let worst = src.iter().map(|p| (est * p - truth * p).norm()).fold(0.0, f64::max);
         assert!(worst < 1e-6, "{worst}");
     }
 
@@ -310,22 +275,12 @@ mod tests {
         let tri = vec![p(0.0, 0.0, 0.0), p(1.0, 0.0, 0.0), p(0.0, 1.0, 0.0)];
         assert!(matches!(
             kabsch(&tri[..2], &tri[..2]),
-            Err(Error::TooFewCorrespondences {
-                needed: 3,
-                got: 2,
-                ..
-            })
+            Err(Error::TooFewCorrespondences { needed: 3, got: 2, .. })
         ));
-        assert!(matches!(
-            kabsch(&tri, &tri[..2]),
-            Err(Error::LengthMismatch { .. })
-        ));
+        assert!(matches!(kabsch(&tri, &tri[..2]), Err(Error::LengthMismatch { .. })));
         let mut nan = tri.clone();
         nan[1].y = f64::NAN;
-        assert!(matches!(
-            kabsch(&nan, &tri),
-            Err(Error::InvalidInput { .. })
-        ));
+        assert!(matches!(kabsch(&nan, &tri), Err(Error::InvalidInput { .. })));
         assert!(matches!(
             kabsch_weighted(&tri, &tri, &[1.0, -1.0, 1.0]),
             Err(Error::InvalidInput { .. })
@@ -334,10 +289,7 @@ mod tests {
             kabsch_weighted(&tri, &tri, &[1.0, 1.0]),
             Err(Error::LengthMismatch { .. })
         ));
-        assert!(matches!(
-            kabsch_weighted(&tri, &tri, &[0.0; 3]),
-            Err(Error::Degenerate { .. })
-        ));
+        assert!(matches!(kabsch_weighted(&tri, &tri, &[0.0; 3]), Err(Error::Degenerate { .. })));
         // Only two points carry weight: they span a line.
         assert!(matches!(
             kabsch_weighted(&tri, &tri, &[1.0, 1.0, 0.0]),
@@ -352,19 +304,10 @@ mod tests {
             .collect();
         let t = Isometry3::new(Vector3::new(1.0, 2.0, 3.0), Vector3::new(0.1, 0.2, 0.3));
         let moved: Vec<_> = line.iter().map(|p| t * p).collect();
-        assert!(matches!(
-            kabsch(&line, &moved),
-            Err(Error::Degenerate { .. })
-        ));
+        assert!(matches!(kabsch(&line, &moved), Err(Error::Degenerate { .. })));
         let same = vec![Point3::new(1.0, 2.0, 3.0); 5];
-        assert!(matches!(
-            kabsch(&same, &moved[..5]),
-            Err(Error::Degenerate { .. })
-        ));
+        assert!(matches!(kabsch(&same, &moved[..5]), Err(Error::Degenerate { .. })));
         let origin = vec![Point3::origin(); 4];
-        assert!(matches!(
-            kabsch(&origin, &origin),
-            Err(Error::Degenerate { .. })
-        ));
+        assert!(matches!(kabsch(&origin, &origin), Err(Error::Degenerate { .. })));
     }
 }

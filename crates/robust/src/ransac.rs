@@ -129,11 +129,7 @@ impl RansacConfig {
     /// [`Error::InvalidConfig`] naming the first offending field.
     pub fn validate(&self) -> Result<()> {
         let invalid = |name: &'static str, value: String, reason: &'static str| {
-            Err(Error::InvalidConfig {
-                name,
-                value,
-                reason,
-            })
+            Err(Error::InvalidConfig { name, value, reason })
         };
         let d = self.max_correspondence_distance_m;
         if !(d.is_finite() && d > 0.0) {
@@ -153,11 +149,7 @@ impl RansacConfig {
         if let Some(r) = self.edge_length_ratio
             && !(r.is_finite() && r > 0.0 && r <= 1.0)
         {
-            return invalid(
-                "RansacConfig::edge_length_ratio",
-                r.to_string(),
-                "must be in (0, 1]",
-            );
+            return invalid("RansacConfig::edge_length_ratio", r.to_string(), "must be in (0, 1]");
         }
         if let Some(c) = self.distance_check_m
             && !(c.is_finite() && c > 0.0)
@@ -169,11 +161,7 @@ impl RansacConfig {
             );
         }
         if self.max_iterations == 0 {
-            return invalid(
-                "RansacConfig::max_iterations",
-                "0".into(),
-                "must be at least 1",
-            );
+            return invalid("RansacConfig::max_iterations", "0".into(), "must be at least 1");
         }
         if !(0.0..=1.0).contains(&self.confidence) {
             return invalid(
@@ -253,11 +241,8 @@ impl Ransac {
                 reason: "inlier indices are u32: at most u32::MAX matches",
             });
         }
-        if let Some(bad) = matches
-            .src()
-            .iter()
-            .chain(matches.tgt())
-            .find(|p| !p.iter().all(|v| v.is_finite()))
+        if let Some(bad) =
+            matches.src().iter().chain(matches.tgt()).find(|p| !p.iter().all(|v| v.is_finite()))
         {
             return Err(Error::InvalidInput {
                 op: OP,
@@ -326,11 +311,7 @@ impl Ransac {
         let inliers = problem.inlier_indices(&final_t);
         let (count, sum_sq) = problem.columns.score(&final_t, problem.threshold_sq);
         let fitness = count as f64 / n as f64;
-        let inlier_rmse_m = if count > 0 {
-            (sum_sq / count as f64).sqrt()
-        } else {
-            0.0
-        };
+        let inlier_rmse_m = if count > 0 { (sum_sq / count as f64).sqrt() } else { 0.0 };
         tracing::debug!(
             iterations = done,
             validated,
@@ -343,10 +324,7 @@ impl Ransac {
             estimate: Estimate {
                 t_tgt_from_src: final_t,
                 valid: found && inliers.len() >= MIN_VALID_INLIERS,
-                stages: vec![StageInliers {
-                    stage: "ransac",
-                    inliers: inliers.clone(),
-                }],
+                stages: vec![StageInliers { stage: "ransac", inliers: inliers.clone() }],
                 inliers,
             },
             iterations: done,
@@ -457,20 +435,13 @@ impl Problem<'_> {
             };
             if let Some(limit_m) = config.distance_check_m {
                 let limit_sq = limit_m * limit_m;
-                if s.iter()
-                    .zip(&t)
-                    .any(|(p, q)| (hypothesis * p - q).norm_squared() > limit_sq)
-                {
+                if s.iter().zip(&t).any(|(p, q)| (hypothesis * p - q).norm_squared() > limit_sq) {
                     continue;
                 }
             }
             validated += 1;
             let (inliers, sum_sq) = self.columns.score(&hypothesis, self.threshold_sq);
-            let candidate = Hypothesis {
-                t_tgt_from_src: hypothesis,
-                inliers,
-                sum_sq,
-            };
+            let candidate = Hypothesis { t_tgt_from_src: hypothesis, inliers, sum_sq };
             // Zero inliers is never a result (Open3D starts from fitness 0 and needs better).
             if inliers > 0 && best.as_ref().is_none_or(|b| candidate.is_better_than(b)) {
                 best = Some(candidate);
@@ -514,11 +485,7 @@ impl Problem<'_> {
         let q: Vec<_> = inliers.iter().map(|&k| self.tgt[k as usize]).collect();
         let refit = fit_unchecked("ransac refit", &s, &q, None).ok()?;
         let (inliers, sum_sq) = self.columns.score(&refit, self.threshold_sq);
-        Some(Hypothesis {
-            t_tgt_from_src: refit,
-            inliers,
-            sum_sq,
-        })
+        Some(Hypothesis { t_tgt_from_src: refit, inliers, sum_sq })
     }
 }
 
@@ -528,11 +495,7 @@ fn sample_distinct(rng: &mut ChaCha8Rng, n: usize, k: usize, out: &mut Vec<usize
     out.clear();
     for j in n - k..n {
         let candidate = rng.random_range(0..=j);
-        out.push(if out.contains(&candidate) {
-            j
-        } else {
-            candidate
-        });
+        out.push(if out.contains(&candidate) { j } else { candidate });
     }
 }
 
@@ -628,11 +591,7 @@ mod tests {
     }
 
     fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(f)
+        rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(f)
     }
 
     fn assert_recovers(config: RansacConfig, n: usize, outlier_ratio: f64, seed: u64) {
@@ -654,10 +613,7 @@ mod tests {
         let truth: std::collections::BTreeSet<u32> = problem.inliers.iter().copied().collect();
         let found = est.inliers.iter().filter(|k| truth.contains(k)).count();
         assert!(found as f64 >= 0.95 * truth.len() as f64, "{context}");
-        assert!(
-            est.inliers.len() - found <= truth.len() / 10 + 2,
-            "{context}"
-        );
+        assert!(est.inliers.len() - found <= truth.len() / 10 + 2, "{context}");
         assert!(est.inliers.windows(2).all(|w| w[0] < w[1]));
         assert_eq!(est.stages.len(), 1);
         assert_eq!(est.stages[0].inliers, est.inliers);
@@ -676,30 +632,15 @@ mod tests {
 
     #[test]
     fn recovers_with_plain_open3d_and_fcgf_presets() {
-        assert_recovers(
-            RansacConfig {
-                seed: 3,
-                ..RansacConfig::open3d(0.05)
-            },
-            1000,
-            0.8,
-            3,
-        );
-        let fcgf = RansacConfig {
-            max_iterations: 100_000,
-            seed: 4,
-            ..RansacConfig::fcgf(0.035)
-        };
+        assert_recovers(RansacConfig { seed: 3, ..RansacConfig::open3d(0.05) }, 1000, 0.8, 3);
+        let fcgf = RansacConfig { max_iterations: 100_000, seed: 4, ..RansacConfig::fcgf(0.035) };
         assert_recovers(fcgf, 1000, 0.8, 4);
     }
 
     #[test]
     fn exits_early_at_low_outlier_ratio() {
         let problem = synthetic_matches(&SyntheticMatchesConfig::cube(1000, 0.5, 5)).unwrap();
-        let outcome = Ransac::new(checked(0.05, 5))
-            .unwrap()
-            .run(&problem.matches)
-            .unwrap();
+        let outcome = Ransac::new(checked(0.05, 5)).unwrap().run(&problem.matches).unwrap();
         // 0.5³ = 1/8: 52 iterations give 0.999, so the first batch settles it.
         assert_eq!(outcome.iterations, BATCH_ITERATIONS);
         assert!(outcome.hypotheses_validated > 0 && outcome.refit_kept);
@@ -745,11 +686,7 @@ mod tests {
         let two = MatchedPoints::new(vec![p(0.0), p(1.0)], vec![p(0.0), p(1.0)]).unwrap();
         assert!(matches!(
             ransac.estimate(&two),
-            Err(Error::TooFewCorrespondences {
-                needed: 3,
-                got: 2,
-                ..
-            })
+            Err(Error::TooFewCorrespondences { needed: 3, got: 2, .. })
         ));
         assert!(matches!(
             ransac.estimate(&MatchedPoints::default()),
@@ -776,19 +713,13 @@ mod tests {
         let good = bad.clone();
         bad[1].x = f64::INFINITY;
         let m = MatchedPoints::new(bad, good).unwrap();
-        assert!(matches!(
-            ransac.estimate(&m),
-            Err(Error::InvalidInput { .. })
-        ));
+        assert!(matches!(ransac.estimate(&m), Err(Error::InvalidInput { .. })));
     }
 
     #[test]
     fn pure_outliers_do_not_panic() {
         let problem = synthetic_matches(&SyntheticMatchesConfig::cube(200, 1.0, 9)).unwrap();
-        let config = RansacConfig {
-            max_iterations: 3000,
-            ..checked(0.05, 9)
-        };
+        let config = RansacConfig { max_iterations: 3000, ..checked(0.05, 9) };
         let outcome = Ransac::new(config).unwrap().run(&problem.matches).unwrap();
         assert_eq!(outcome.iterations, 3000);
         assert!(outcome.fitness < 0.05);
@@ -796,53 +727,24 @@ mod tests {
 
     #[test]
     fn config_validation() {
-        for preset in [
-            RansacConfig::open3d(0.05),
-            RansacConfig::fcgf(0.025),
-            RansacConfig::ms_svconv_demo(),
-        ] {
+        for preset in
+            [RansacConfig::open3d(0.05), RansacConfig::fcgf(0.025), RansacConfig::ms_svconv_demo()]
+        {
             assert!(preset.validate().is_ok(), "{preset:?}");
         }
         let base = checked(0.05, 0);
         let bad = [
-            RansacConfig {
-                max_correspondence_distance_m: 0.0,
-                ..base.clone()
-            },
-            RansacConfig {
-                max_correspondence_distance_m: f64::NAN,
-                ..base.clone()
-            },
-            RansacConfig {
-                sample_size: 2,
-                ..base.clone()
-            },
-            RansacConfig {
-                edge_length_ratio: Some(1.5),
-                ..base.clone()
-            },
-            RansacConfig {
-                edge_length_ratio: Some(0.0),
-                ..base.clone()
-            },
-            RansacConfig {
-                distance_check_m: Some(-1.0),
-                ..base.clone()
-            },
-            RansacConfig {
-                max_iterations: 0,
-                ..base.clone()
-            },
-            RansacConfig {
-                confidence: 1.5,
-                ..base.clone()
-            },
+            RansacConfig { max_correspondence_distance_m: 0.0, ..base.clone() },
+            RansacConfig { max_correspondence_distance_m: f64::NAN, ..base.clone() },
+            RansacConfig { sample_size: 2, ..base.clone() },
+            RansacConfig { edge_length_ratio: Some(1.5), ..base.clone() },
+            RansacConfig { edge_length_ratio: Some(0.0), ..base.clone() },
+            RansacConfig { distance_check_m: Some(-1.0), ..base.clone() },
+            RansacConfig { max_iterations: 0, ..base.clone() },
+            RansacConfig { confidence: 1.5, ..base.clone() },
         ];
         for config in bad {
-            assert!(
-                matches!(config.validate(), Err(Error::InvalidConfig { .. })),
-                "{config:?}"
-            );
+            assert!(matches!(config.validate(), Err(Error::InvalidConfig { .. })), "{config:?}");
             assert!(Ransac::new(config).is_err());
         }
     }

@@ -34,10 +34,7 @@ pub fn random_isometry<R: Rng + ?Sized>(rng: &mut R, max_translation_m: f64) -> 
             0.0
         }
     });
-    Isometry3::from_parts(
-        Translation3::from(translation),
-        UnitQuaternion::from_quaternion(q),
-    )
+    Isometry3::from_parts(Translation3::from(translation), UnitQuaternion::from_quaternion(q))
 }
 
 /// How to generate a [`SyntheticMatches`] problem.
@@ -105,15 +102,9 @@ pub fn synthetic_matches(config: &SyntheticMatchesConfig) -> Result<SyntheticMat
         ));
     }
     for (name, value) in [
-        (
-            "SyntheticMatchesConfig::noise_sigma_m",
-            config.noise_sigma_m,
-        ),
+        ("SyntheticMatchesConfig::noise_sigma_m", config.noise_sigma_m),
         ("SyntheticMatchesConfig::cube_side_m", config.cube_side_m),
-        (
-            "SyntheticMatchesConfig::max_translation_m",
-            config.max_translation_m,
-        ),
+        ("SyntheticMatchesConfig::max_translation_m", config.max_translation_m),
     ] {
         if !(value.is_finite() && value >= 0.0) {
             return Err(invalid(name, value, "must be finite and non-negative"));
@@ -133,11 +124,7 @@ pub fn synthetic_matches(config: &SyntheticMatchesConfig) -> Result<SyntheticMat
     let half = config.cube_side_m / 2.0;
     let in_cube = |rng: &mut ChaCha8Rng| {
         Point3::from(Vector3::from_fn(|_, _| {
-            if half > 0.0 {
-                rng.random_range(-half..=half)
-            } else {
-                0.0
-            }
+            if half > 0.0 { rng.random_range(-half..=half) } else { 0.0 }
         }))
     };
     let outliers = (config.outlier_ratio * n as f64).round() as usize;
@@ -160,11 +147,7 @@ pub fn synthetic_matches(config: &SyntheticMatchesConfig) -> Result<SyntheticMat
         src.push(s);
         tgt.push(t);
     }
-    Ok(SyntheticMatches {
-        matches: MatchedPoints::new(src, tgt)?,
-        t_tgt_from_src: truth,
-        inliers,
-    })
+    Ok(SyntheticMatches { matches: MatchedPoints::new(src, tgt)?, t_tgt_from_src: truth, inliers })
 }
 
 /// The height field `z = amplitude_m · sin(3x) · cos(2y)` sampled on a square grid of

@@ -16,7 +16,7 @@ use msreg_geometry::transform::{matrix_rows, rotation_error_deg, translation_err
 use msreg_geometry::{MatchedPoints, PointCloud};
 use msreg_robust::{Icp, IcpConfig, Ransac, RansacConfig};
 use serde_json::json;
-use xtask::pipeline::downsample_with_normals;
+use xtask::pipeline::{NormalsTowards, downsample_with_normals};
 
 /// Arguments of `bench`.
 #[derive(Debug, Args)]
@@ -54,7 +54,10 @@ pub(crate) fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
 }
 
 fn classical(args: &ClassicalArgs) -> anyhow::Result<ExitCode> {
-    anyhow::ensure!(args.repeats > 0 && args.threads > 0, "--repeats and --threads must be positive");
+    anyhow::ensure!(
+        args.repeats > 0 && args.threads > 0,
+        "--repeats and --threads must be positive"
+    );
     let root = super::project_root();
     let scene = root.join("../shared/data/3dmatch/7-scenes-redkitchen");
     let (src_path, tgt_path) = (scene.join("cloud_bin_1.ply"), scene.join("cloud_bin_0.ply"));
@@ -94,12 +97,11 @@ fn classical(args: &ClassicalArgs) -> anyhow::Result<ExitCode> {
     } else {
         run_peer(&root, &src_path, &tgt_path, &gt, args)?
     };
-    let ratio = |peer_key: &str, our_key: &str| {
-        match (peer[peer_key].as_f64(), ours[our_key].as_f64()) {
+    let ratio =
+        |peer_key: &str, our_key: &str| match (peer[peer_key].as_f64(), ours[our_key].as_f64()) {
             (Some(p), Some(o)) if o > 0.0 => json!(p / o),
             _ => serde_json::Value::Null,
-        }
-    };
+        };
     let report = json!({
         "input": "3DMatch 7-scenes-redkitchen cloud_bin_1 -> cloud_bin_0",
         "fpfh_voxel_m": args.voxel,
@@ -141,7 +143,7 @@ fn run_ours(
     let clock = Instant::now();
     let fpfh = FpfhConfig::for_voxel(voxel_m);
     let prepare = |c: &PointCloud| -> anyhow::Result<(PointCloud, msreg_geometry::Descriptors)> {
-        let down = downsample_with_normals(c, voxel_m, 2.0 * voxel_m)?;
+        let down = downsample_with_normals(c, voxel_m, 2.0 * voxel_m, NormalsTowards::Origin)?;
         let d = compute_fpfh(&down, &fpfh)?;
         Ok((down, d))
     };

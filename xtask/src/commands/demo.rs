@@ -6,9 +6,9 @@ use std::process::ExitCode;
 
 use anyhow::Context as _;
 use clap::Args;
+use msreg_geometry::PointCloud;
 use msreg_geometry::io::{read_cloud, read_transform, write_ply};
 use msreg_geometry::synthetic::demo_pair;
-use msreg_geometry::PointCloud;
 use nalgebra::Isometry3;
 use xtask::pipeline::{PipelineConfig, classical, evaluate};
 
@@ -38,7 +38,15 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         pair.tgt.len(),
         pair.t_tgt_from_src.rotation.angle().to_degrees()
     );
-    let mut all_ok = register_and_report("synthetic", &pair.src, &pair.tgt, &pair.t_tgt_from_src, 0.025, args.seed, &out_dir)?;
+    let mut all_ok = register_and_report(
+        "synthetic",
+        &pair.src,
+        &pair.tgt,
+        &pair.t_tgt_from_src,
+        0.025,
+        args.seed,
+        &out_dir,
+    )?;
 
     let data = root.join("../shared/data/3dmatch");
     if data.is_dir() {
@@ -51,7 +59,8 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
             tgt.len(),
             gt.rotation.angle().to_degrees()
         );
-        all_ok &= register_and_report("3dmatch-moved-pair", &src, &tgt, &gt, 0.025, args.seed, &out_dir)?;
+        all_ok &=
+            register_and_report("3dmatch-moved-pair", &src, &tgt, &gt, 0.025, args.seed, &out_dir)?;
     } else {
         println!("({} not found: skipping the real 3DMatch pair)", data.display());
     }
@@ -80,7 +89,11 @@ fn register_and_report(
         outcome.matches.len(),
         100.0 * eval.inlier_ratio,
         outcome.estimate.inliers.len(),
-        outcome.timings.preprocess + outcome.timings.describe + outcome.timings.match_ + outcome.timings.estimate + outcome.timings.refine,
+        outcome.timings.preprocess
+            + outcome.timings.describe
+            + outcome.timings.match_
+            + outcome.timings.estimate
+            + outcome.timings.refine,
     );
     let files = [
         (format!("{name}_src.ply"), src.clone()),
@@ -93,4 +106,3 @@ fn register_and_report(
     println!("  wrote {}/{name}_{{src,tgt,src_aligned}}.ply", out_dir.display());
     Ok(ok)
 }
-

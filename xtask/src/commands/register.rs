@@ -8,7 +8,7 @@ use clap::{Args, ValueEnum};
 use msreg_geometry::io::{read_cloud, read_transform, write_ply};
 use msreg_geometry::transform::matrix_rows;
 use serde_json::json;
-use xtask::pipeline::{PipelineConfig, auto_base_voxel, classical, evaluate};
+use xtask::pipeline::{NormalsTowards, PipelineConfig, auto_base_voxel, classical, evaluate};
 
 /// Arguments of `register`.
 #[derive(Debug, Args)]
@@ -30,6 +30,10 @@ pub(crate) struct RegisterArgs {
     /// Refinement after the robust estimate.
     #[arg(long, value_enum, default_value_t = Refine::Icp)]
     refine: Refine,
+    /// Which way normals point: the origin of each file's frame (scans stored in their sensor
+    /// frame) or each cloud's centroid (clouds in an arbitrary frame).
+    #[arg(long, value_enum, default_value_t = Towards::Origin)]
+    normals_towards: Towards,
     /// Ground truth: a text file with the 4x4 matrix T_tgt_from_src (`#` lines ignored).
     #[arg(long)]
     gt: Option<PathBuf>,
@@ -60,6 +64,14 @@ enum Estimator {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Towards {
+    /// The origin of the cloud's frame (the sensor, for scans in their sensor frame).
+    Origin,
+    /// The cloud's centroid.
+    Centroid,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Refine {
     /// Keep the robust estimate.
     None,
@@ -76,7 +88,10 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
 
     let (base_voxel_m, voxel_auto) = match args.voxel {
         Some(v) => {
-            anyhow::ensure!(v.is_finite() && v > 0.0, "--voxel must be a positive length in metres, got {v}");
+            anyhow::ensure!(
+                v.is_finite() && v > 0.0,
+                "--voxel must be a positive length in metres, got {v}"
+            );
             (v, false)
         }
         None => {
@@ -90,6 +105,10 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
     let mut config = PipelineConfig::for_base_voxel(base_voxel_m, args.seed);
     config.refine = args.refine == Refine::Icp;
     config.max_match_points = args.max_points;
+    config.normals_towards = match args.normals_towards {
+        Towards::Origin => NormalsTowards::Origin,
+        Towards::Centroid => NormalsTowards::Centroid,
+    };
     let pipeline = classical(&config)?;
     let mut outcome = pipeline.run(&src, &tgt, &config)?;
     outcome.timings.load = load_s;
@@ -136,7 +155,9 @@ fn print_human(src: &Path, tgt: &Path, report: &serde_json::Value) {
         for row in rows {
             let cells: Vec<String> = row
                 .as_array()
-                .map(|r| r.iter().map(|v| format!("{:>12.6}", v.as_f64().unwrap_or(f64::NAN))).collect())
+                .map(|r| {
+                    r.iter().map(|v| format!("{:>12.6}", v.as_f64().unwrap_or(f64::NAN))).collect()
+                })
                 .unwrap_or_default();
             println!("  {}", cells.join(" "));
         }

@@ -1,5 +1,15 @@
 //! The classical pipeline's parameters, all derived from one base voxel size.
 
+/// Which way estimated normals point (PCA leaves the sign open, and FPFH depends on it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NormalsTowards {
+    /// The origin of each cloud's own frame: the sensor position for scans stored in their
+    /// sensor frame (depth fragments, range scans, LiDAR sweeps), the common case.
+    Origin,
+    /// Each cloud's centroid: for clouds stored in an arbitrary frame.
+    Centroid,
+}
+
 /// Parameters of the FPFH + RANSAC + ICP pipeline.
 ///
 /// `base_voxel_m` is the data's base resolution (the learned descriptor's finest grid: 2.5 cm
@@ -12,6 +22,8 @@ pub struct PipelineConfig {
     pub base_voxel_m: f32,
     /// FPFH grid as a multiple of the base voxel (2: FPFH at 5 cm for 3DMatch's 2.5 cm).
     pub fpfh_voxel_factor: f32,
+    /// Normal orientation.
+    pub normals_towards: NormalsTowards,
     /// Normal radius, in FPFH voxels.
     pub normal_radius_voxels: f32,
     /// FPFH radius, in FPFH voxels.
@@ -38,6 +50,7 @@ impl PipelineConfig {
         Self {
             base_voxel_m,
             fpfh_voxel_factor: 2.0,
+            normals_towards: NormalsTowards::Origin,
             normal_radius_voxels: 2.0,
             feature_radius_voxels: 5.0,
             ransac_distance_voxels: 1.5,

@@ -18,10 +18,10 @@ use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
 use msreg_geometry::voxel::{VoxelMode, voxelize};
 use msreg_geometry::{MatchedPoints, PointCloud};
 use msreg_robust::{Icp, IcpConfig, Ransac, RansacConfig};
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Point3};
 
 pub use auto_voxel::auto_base_voxel;
-pub use config::PipelineConfig;
+pub use config::{NormalsTowards, PipelineConfig};
 
 /// Wall time of each stage, seconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
@@ -83,7 +83,7 @@ pub struct Evaluation {
 }
 
 /// Voxelises `cloud` at `voxel_m` (mean mode) and estimates normals within `normal_radius_m`
-/// (30 neighbours at most, oriented towards the centroid).
+/// (30 neighbours at most, oriented as `towards` says).
 ///
 /// # Errors
 /// If the cloud is empty, spans too many voxels, or a parameter is not positive.
@@ -91,13 +91,17 @@ pub fn downsample_with_normals(
     cloud: &PointCloud,
     voxel_m: f32,
     normal_radius_m: f32,
+    towards: NormalsTowards,
 ) -> anyhow::Result<PointCloud> {
     let down = voxelize(cloud, voxel_m, VoxelMode::Mean)?.cloud;
     let tree = KdTree3::new(down.positions())?;
     let normal_config = NormalConfig {
         radius_m: normal_radius_m,
         max_neighbors: 30,
-        orientation: NormalOrientation::TowardsCentroid,
+        orientation: match towards {
+            NormalsTowards::Origin => NormalOrientation::TowardsViewpoint(Point3::origin()),
+            NormalsTowards::Centroid => NormalOrientation::TowardsCentroid,
+        },
     };
     let normals = estimate_normals(&down, &tree, &normal_config)?;
     Ok(down.with_normals(normals)?)
@@ -110,8 +114,18 @@ pub fn downsample_with_normals(
 pub fn prepare(cloud: &PointCloud, config: &PipelineConfig) -> anyhow::Result<Prepared> {
     let fpfh_voxel = config.fpfh_voxel_m();
     Ok(Prepared {
-        coarse: downsample_with_normals(cloud, fpfh_voxel, config.normal_radius_voxels * fpfh_voxel)?,
-        fine: downsample_with_normals(cloud, config.base_voxel_m, 2.0 * config.base_voxel_m)?,
+        coarse: downsample_with_normals(
+            cloud,
+            fpfh_voxel,
+            config.normal_radius_voxels * fpfh_voxel,
+            config.normals_towards,
+        )?,
+        fine: downsample_with_normals(
+            cloud,
+            config.base_voxel_m,
+            2.0 * config.base_voxel_m,
+            config.normals_towards,
+        )?,
     })
 }
 
@@ -151,7 +165,8 @@ pub fn classical(config: &PipelineConfig) -> anyhow::Result<ClassicalPipeline> {
         seed: config.seed,
         ..RansacConfig::open3d(distance_m)
     };
-    let icp = IcpConfig::point_to_plane(f64::from(config.icp_distance_voxels * config.base_voxel_m));
+    let icp =
+        IcpConfig::point_to_plane(f64::from(config.icp_distance_voxels * config.base_voxel_m));
     Ok(Pipeline {
         extractor: Fpfh::new(FpfhConfig {
             radius_m: config.feature_radius_voxels * fpfh_voxel,
@@ -201,12 +216,14 @@ where
         let extractor = &self.extractor;
         let (src_d, tgt_d) =
             rayon::join(|| extractor.describe(&src_p.coarse), || extractor.describe(&tgt_p.coarse));
-        let (src_d, tgt_d) = (src_d.context("source descriptors")?, tgt_d.context("target descriptors")?);
+        let (src_d, tgt_d) =
+            (src_d.context("source descriptors")?, tgt_d.context("target descriptors")?);
         timings.describe = clock.elapsed().as_secs_f64();
 
         let clock = Instant::now();
         let correspondences = self.matcher.match_features(&src_d, &tgt_d)?;
-        let matches = MatchedPoints::from_correspondences(&src_p.coarse, &tgt_p.coarse, &correspondences)?;
+        let matches =
+            MatchedPoints::from_correspondences(&src_p.coarse, &tgt_p.coarse, &correspondences)?;
         timings.match_ = clock.elapsed().as_secs_f64();
         tracing::info!(correspondences = matches.len(), "matched");
 
@@ -237,7 +254,11 @@ where
 }
 
 /// Compares `outcome` with the ground truth `t_tgt_from_src_gt`.
-pub fn evaluate(outcome: &Outcome, t_tgt_from_src_gt: &Isometry3<f64>, inlier_distance_m: f64) -> Evaluation {
+pub fn evaluate(
+    outcome: &Outcome,
+    t_tgt_from_src_gt: &Isometry3<f64>,
+    inlier_distance_m: f64,
+) -> Evaluation {
     let good = outcome
         .matches
         .src()

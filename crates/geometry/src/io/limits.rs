@@ -36,13 +36,12 @@ pub const LZF_MAX_EXPANSION: u64 = 88;
 /// # Errors
 /// [`Error::Parse`] on overflow.
 pub(crate) fn checked_bytes(name: &str, what: &str, count: u64, size_each: usize) -> Result<usize> {
-    count
-        .checked_mul(size_each as u64)
-        .and_then(|b| usize::try_from(b).ok())
-        .ok_or_else(|| Error::Parse {
+    count.checked_mul(size_each as u64).and_then(|b| usize::try_from(b).ok()).ok_or_else(|| {
+        Error::Parse {
             path: PathBuf::from(name),
             message: format!("{what}: {count} × {size_each} bytes overflows the address space"),
-        })
+        }
+    })
 }
 
 /// How many items to preallocate for `count` declared items when at least

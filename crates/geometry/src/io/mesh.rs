@@ -47,10 +47,7 @@ impl TriangleMesh {
             value: reason,
             reason: "every vertex must be finite and every index in range",
         })?;
-        Ok(Self {
-            vertices,
-            triangles,
-        })
+        Ok(Self { vertices, triangles })
     }
 
     /// The mesh of a parsed file, with the file named in any error.
@@ -60,10 +57,7 @@ impl TriangleMesh {
         }
         let vertices = raw.points.positions;
         validate(&vertices, &raw.triangles).map_err(|reason| parse_error(name, reason))?;
-        Ok(Self {
-            vertices,
-            triangles: raw.triangles,
-        })
+        Ok(Self { vertices, triangles: raw.triangles })
     }
 
     /// The vertices, in the mesh's frame.
@@ -87,19 +81,12 @@ impl TriangleMesh {
     /// The axis-aligned bounding box of the vertices `(min, max)`, or `None` without any.
     pub fn bounding_box(&self) -> Option<(Point3<f32>, Point3<f32>)> {
         let first = *self.vertices.first()?;
-        Some(
-            self.vertices
-                .iter()
-                .fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p))),
-        )
+        Some(self.vertices.iter().fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p))))
     }
 
     /// The total area of the triangles, in the square of the vertex unit (computed in f64).
     pub fn surface_area(&self) -> f64 {
-        (0..self.triangles.len())
-            .filter_map(|i| self.triangle(i))
-            .map(|t| triangle_area(&t))
-            .sum()
+        (0..self.triangles.len()).filter_map(|i| self.triangle(i)).map(|t| triangle_area(&t)).sum()
     }
 
     /// The vertices and the triangles.
@@ -115,18 +102,13 @@ pub(crate) fn triangle_area(t: &[Point3<f32>; 3]) -> f64 {
 }
 
 fn validate(vertices: &[Point3<f32>], triangles: &[[u32; 3]]) -> std::result::Result<(), String> {
-    if let Some(i) = vertices
-        .iter()
-        .position(|p| p.iter().any(|v| !v.is_finite()))
-    {
+    if let Some(i) = vertices.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
         return Err(format!("vertex {i} has a non-finite coordinate"));
     }
     let n = vertices.len();
     for (f, tri) in triangles.iter().enumerate() {
         if let Some(&bad) = tri.iter().find(|&&k| k as usize >= n) {
-            return Err(format!(
-                "face {f}: vertex index {bad} out of range ({n} vertices)"
-            ));
+            return Err(format!("face {f}: vertex index {bad} out of range ({n} vertices)"));
         }
     }
     Ok(())
@@ -169,15 +151,9 @@ mod tests {
 
     #[test]
     fn from_raw_names_the_file() {
-        let mut raw = RawMesh {
-            has_faces: true,
-            triangles: vec![[0, 1, 9]],
-            ..RawMesh::default()
-        };
+        let mut raw = RawMesh { has_faces: true, triangles: vec![[0, 1, 9]], ..RawMesh::default() };
         raw.points.positions = square();
-        let err = TriangleMesh::from_raw(raw, "m.off")
-            .unwrap_err()
-            .to_string();
+        let err = TriangleMesh::from_raw(raw, "m.off").unwrap_err().to_string();
         assert!(err.starts_with("m.off: face 0: vertex index 9"), "{err}");
         let err = TriangleMesh::from_raw(RawMesh::default(), "m.off").unwrap_err();
         assert!(err.to_string().contains("no face"), "{err}");

@@ -64,11 +64,7 @@ impl Format {
     /// The format named by the extension of `path` (case-insensitive, a trailing `.gz`
     /// looked through), or `None` for an extension no reader handles.
     pub fn from_path(path: &Path) -> Option<Self> {
-        let inner = if is_gzip_path(path) {
-            Path::new(path.file_stem()?)
-        } else {
-            path
-        };
+        let inner = if is_gzip_path(path) { Path::new(path.file_stem()?) } else { path };
         let ext = inner.extension()?.to_str()?.to_ascii_lowercase();
         Some(match ext.as_str() {
             "ply" => Self::Ply,
@@ -208,10 +204,7 @@ fn load(path: &Path) -> Result<(Format, Vec<u8>, bool)> {
                   or .obj, optionally followed by .gz)"
             .to_owned(),
     })?;
-    let io = |source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    };
+    let io = |source| Error::Io { path: path.to_path_buf(), source };
     let size = std::fs::metadata(path).map_err(io)?.len();
     if size > limits::MAX_FILE_BYTES {
         return Err(Error::TooLarge {
@@ -231,25 +224,17 @@ fn load(path: &Path) -> Result<(Format, Vec<u8>, bool)> {
 }
 
 fn is_gzip_path(path: &Path) -> bool {
-    path.extension()
-        .and_then(|e| e.to_str())
-        .is_some_and(|e| e.eq_ignore_ascii_case("gz"))
+    path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("gz"))
 }
 
 /// A [`Error::Parse`] for the file `name`.
 pub(crate) fn parse_error(name: &str, message: impl Into<String>) -> Error {
-    Error::Parse {
-        path: PathBuf::from(name),
-        message: message.into(),
-    }
+    Error::Parse { path: PathBuf::from(name), message: message.into() }
 }
 
 /// An [`Error::Unsupported`] for the file `name`.
 pub(crate) fn unsupported(name: &str, message: impl Into<String>) -> Error {
-    Error::Unsupported {
-        path: PathBuf::from(name),
-        message: message.into(),
-    }
+    Error::Unsupported { path: PathBuf::from(name), message: message.into() }
 }
 
 #[cfg(test)]
@@ -279,14 +264,8 @@ mod tests {
 
     #[test]
     fn empty_input_is_an_error_in_every_format() {
-        for format in [
-            Format::Ply,
-            Format::Pcd,
-            Format::Xyz,
-            Format::Vtk,
-            Format::Off,
-            Format::Obj,
-        ] {
+        for format in [Format::Ply, Format::Pcd, Format::Xyz, Format::Vtk, Format::Off, Format::Obj]
+        {
             let err = parse_cloud(b"", format, "empty").unwrap_err();
             assert!(matches!(err, Error::Parse { .. }), "{format}: {err}");
             assert!(err.to_string().starts_with("empty:"), "{format}: {err}");

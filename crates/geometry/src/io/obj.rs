@@ -26,9 +26,7 @@ pub(crate) fn parse(bytes: &[u8], name: &str) -> Result<RawMesh> {
         match w.next() {
             Some(b"v") => {
                 let mut value = || -> Result<f32> {
-                    let token = w
-                        .next()
-                        .ok_or_else(|| err("a vertex needs x y z".to_owned()))?;
+                    let token = w.next().ok_or_else(|| err("a vertex needs x y z".to_owned()))?;
                     parse_f32(token)
                         .ok_or_else(|| err(format!("expected a number, found `{}`", show(token))))
                 };
@@ -61,21 +59,12 @@ pub(crate) fn parse(bytes: &[u8], name: &str) -> Result<RawMesh> {
         }
     }
     let colored = all_colored && !positions.is_empty();
-    let mut points = RawPoints::with_capacity(
-        positions.len(),
-        Attributes {
-            normals: false,
-            colors: colored,
-        },
-    );
+    let mut points =
+        RawPoints::with_capacity(positions.len(), Attributes { normals: false, colors: colored });
     for (i, p) in positions.into_iter().enumerate() {
         points.push(p, [0.0; 3], colors.get(i).copied().unwrap_or_default());
     }
-    Ok(RawMesh {
-        points,
-        triangles,
-        has_faces: true,
-    })
+    Ok(RawMesh { points, triangles, has_faces: true })
 }
 
 /// A 0-based index from an OBJ index: `1..=n` counts from the first vertex, `-1` is the
@@ -106,20 +95,13 @@ mod tests {
                      f 1/1/1 2/1/1 3/1/1 4/1/1\nf 1//1 2//1 3//1\nf -4 -3 -2\ns off\n";
         let m = parse(text, "m").unwrap();
         assert_eq!(m.points.len(), 4);
-        assert_eq!(
-            m.triangles,
-            vec![[0, 1, 2], [0, 2, 3], [0, 1, 2], [0, 1, 2]]
-        );
+        assert_eq!(m.triangles, vec![[0, 1, 2], [0, 2, 3], [0, 1, 2], [0, 1, 2]]);
         assert!(m.points.colors.is_none());
     }
 
     #[test]
     fn reads_vertex_colours_when_every_vertex_has_them() {
-        let m = parse(
-            b"v 0 0 0 1 0 0\nv 1 0 0 0 1 0\nv 0 1 0 0 0 1\nf 1 2 3\n",
-            "m",
-        )
-        .unwrap();
+        let m = parse(b"v 0 0 0 1 0 0\nv 1 0 0 0 1 0\nv 0 1 0 0 0 1\nf 1 2 3\n", "m").unwrap();
         assert_eq!(m.points.colors.unwrap()[2], [0, 0, 255]);
         let m = parse(b"v 0 0 0 1 0 0\nv 1 0 0\n", "m").unwrap();
         assert!(m.points.colors.is_none());

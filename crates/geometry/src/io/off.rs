@@ -39,10 +39,7 @@ pub(crate) fn parse(bytes: &[u8], name: &str) -> Result<RawMesh> {
             ));
         }
         _ => {
-            return Err(t.error(format_args!(
-                "not an OFF file: unknown keyword `{}`",
-                show(first)
-            )));
+            return Err(t.error(format_args!("not an OFF file: unknown keyword `{}`", show(first))));
         }
     };
     let n_vertices = if glued.is_empty() {
@@ -51,12 +48,7 @@ pub(crate) fn parse(bytes: &[u8], name: &str) -> Result<RawMesh> {
         std::str::from_utf8(glued)
             .ok()
             .and_then(|s| s.parse().ok())
-            .ok_or_else(|| {
-                t.error(format_args!(
-                    "vertex count `{}` is not a count",
-                    show(glued)
-                ))
-            })?
+            .ok_or_else(|| t.error(format_args!("vertex count `{}` is not a count", show(glued))))?
     };
     let n_faces = t.count("the face count")?;
     let _edges = t.count("the edge count")?;
@@ -74,19 +66,11 @@ pub(crate) fn parse(bytes: &[u8], name: &str) -> Result<RawMesh> {
             t.f32("a vertex coordinate")?,
         ];
         let n = if normals {
-            [
-                t.f32("a vertex normal")?,
-                t.f32("a vertex normal")?,
-                t.f32("a vertex normal")?,
-            ]
+            [t.f32("a vertex normal")?, t.f32("a vertex normal")?, t.f32("a vertex normal")?]
         } else {
             [0.0; 3]
         };
-        let c = if colors {
-            vertex_color(&mut t)?
-        } else {
-            [0; 3]
-        };
+        let c = if colors { vertex_color(&mut t)? } else { [0; 3] };
         if !colors {
             t.skip_line();
         }
@@ -106,11 +90,7 @@ pub(crate) fn parse(bytes: &[u8], name: &str) -> Result<RawMesh> {
         t.skip_line();
         push_fan(&mut triangles, &corners);
     }
-    Ok(RawMesh {
-        points,
-        triangles,
-        has_faces: true,
-    })
+    Ok(RawMesh { points, triangles, has_faces: true })
 }
 
 /// The colour after a `COFF` vertex: three or four values on the same line, integers
@@ -120,15 +100,11 @@ fn vertex_color(t: &mut Tokens<'_>) -> Result<[u8; 3]> {
     let mut values = [0f64; 3];
     let mut float = false;
     for v in &mut values {
-        let token = t
-            .next_in_line()
-            .ok_or_else(|| t.error("a COFF vertex needs a colour after x y z"))?;
+        let token =
+            t.next_in_line().ok_or_else(|| t.error("a COFF vertex needs a colour after x y z"))?;
         float |= parse_i64(token).is_none();
         *v = parse_f64(token).ok_or_else(|| {
-            t.error(format_args!(
-                "expected a colour value, found `{}`",
-                show(token)
-            ))
+            t.error(format_args!("expected a colour value, found `{}`", show(token)))
         })?;
     }
     for (c, v) in rgb.iter_mut().zip(values) {
@@ -150,11 +126,7 @@ mod tests {
 
     #[test]
     fn reads_crlf_and_counts_on_the_next_line() {
-        let m = parse(
-            format!("OFF\r\n# comment\r\n4 2 0\r\n{SQUARE}").as_bytes(),
-            "m",
-        )
-        .unwrap();
+        let m = parse(format!("OFF\r\n# comment\r\n4 2 0\r\n{SQUARE}").as_bytes(), "m").unwrap();
         assert_eq!(m.points.len(), 4);
         assert_eq!(m.triangles, vec![[0, 1, 2], [0, 2, 3], [0, 1, 2]]);
     }
@@ -175,10 +147,7 @@ mod tests {
         let c = m.points.colors.unwrap();
         assert_eq!(c, vec![[192, 192, 192], [0, 0, 255], [255, 128, 0]]);
         let text = "NOFF\n3 1 0\n0 0 0 0 0 1\n1 0 0 0 0 1\n0 1 0 0 0 1\n3 0 1 2\n";
-        assert_eq!(
-            parse(text.as_bytes(), "m").unwrap().points.normals.unwrap()[2].z,
-            1.0
-        );
+        assert_eq!(parse(text.as_bytes(), "m").unwrap().points.normals.unwrap()[2].z, 1.0);
     }
 
     #[test]
@@ -200,9 +169,7 @@ mod tests {
     #[test]
     fn out_of_range_indices_are_caught_by_the_mesh() {
         let raw = parse(b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n", "m").unwrap();
-        let err = crate::io::TriangleMesh::from_raw(raw, "m")
-            .unwrap_err()
-            .to_string();
+        let err = crate::io::TriangleMesh::from_raw(raw, "m").unwrap_err().to_string();
         assert!(err.contains("index 3 out of range"), "{err}");
     }
 }

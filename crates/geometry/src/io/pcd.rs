@@ -160,10 +160,7 @@ fn parse_header(bytes: &[u8], name: &str) -> Result<Header> {
         let Some(len) = rest.iter().position(|&b| b == b'\n') else {
             return Err(parse_error(
                 name,
-                format!(
-                    "the header ends at line {} without a `DATA` line",
-                    line_no + 1
-                ),
+                format!("the header ends at line {} without a `DATA` line", line_no + 1),
             ));
         };
         line_no += 1;
@@ -256,17 +253,9 @@ fn parse_header(bytes: &[u8], name: &str) -> Result<Header> {
     let (mut offset, mut column) = (0usize, 0usize);
     for (((name_i, &size), ty), &count) in names.iter().zip(&sizes).zip(&types).zip(&counts) {
         let ty = Ty::from_letter(ty, size).ok_or_else(|| {
-            header_err(format!(
-                "field `{name_i}`: TYPE {ty} with SIZE {size} is not a PCD type"
-            ))
+            header_err(format!("field `{name_i}`: TYPE {ty} with SIZE {size} is not a PCD type"))
         })?;
-        fields.push(Field {
-            name: name_i.clone(),
-            ty,
-            count,
-            offset,
-            column,
-        });
+        fields.push(Field { name: name_i.clone(), ty, count, offset, column });
         offset = size
             .checked_mul(count)
             .and_then(|b| offset.checked_add(b))
@@ -278,9 +267,7 @@ fn parse_header(bytes: &[u8], name: &str) -> Result<Header> {
     let from_grid = width.zip(height).and_then(|(w, h)| w.checked_mul(h));
     let points = match (points, from_grid) {
         (Some(p), Some(g)) if p != g => {
-            return Err(header_err(format!(
-                "POINTS {p} differs from WIDTH × HEIGHT = {g}"
-            )));
+            return Err(header_err(format!("POINTS {p} differs from WIDTH × HEIGHT = {g}")));
         }
         (Some(p), _) | (None, Some(p)) => p,
         (None, None) => return Err(header_err("no POINTS and no WIDTH/HEIGHT".to_owned())),
@@ -297,12 +284,7 @@ fn parse_header(bytes: &[u8], name: &str) -> Result<Header> {
 }
 
 fn plan(header: &Header, name: &str) -> Result<Plan> {
-    let find = |want: &str| {
-        header
-            .fields
-            .iter()
-            .position(|f| f.name == want && f.count >= 1)
-    };
+    let find = |want: &str| header.fields.iter().position(|f| f.name == want && f.count >= 1);
     let (Some(x), Some(y), Some(z)) = (find("x"), find("y"), find("z")) else {
         return Err(parse_error(name, "header: FIELDS lacks one of x, y, z"));
     };
@@ -313,18 +295,11 @@ fn plan(header: &Header, name: &str) -> Result<Plan> {
     let color = find("rgb")
         .or_else(|| find("rgba"))
         .filter(|&i| header.fields.get(i).is_some_and(|f| f.ty.size() == 4));
-    Ok(Plan {
-        position: [x, y, z],
-        normal,
-        color,
-    })
+    Ok(Plan { position: [x, y, z], normal, color })
 }
 
 fn attributes(plan: Plan) -> Attributes {
-    Attributes {
-        normals: plan.normal.is_some(),
-        colors: plan.color.is_some(),
-    }
+    Attributes { normals: plan.normal.is_some(), colors: plan.color.is_some() }
 }
 
 /// The colour in a packed 32-bit `rgb`/`rgba` value.
@@ -335,11 +310,7 @@ fn unpack(bits: u32) -> [u8; 3] {
 
 fn read_ascii(body: &[u8], header: &Header, plan: Plan, name: &str) -> Result<RawPoints> {
     let mut points = RawPoints::with_capacity(
-        prealloc(
-            header.points,
-            body.len(),
-            header.values_per_point.saturating_mul(2),
-        ),
+        prealloc(header.points, body.len(), header.values_per_point.saturating_mul(2)),
         attributes(plan),
     );
     let fields = &header.fields;
@@ -447,9 +418,7 @@ fn read_binary(data: &[u8], header: &Header, plan: Plan, layout: Layout) -> Resu
     for k in 0..n_points {
         let [x, y, z] = plan.position;
         let p = [value(x, k), value(y, k), value(z, k)];
-        let n = plan.normal.map_or([0.0; 3], |[a, b, c]| {
-            [value(a, k), value(b, k), value(c, k)]
-        });
+        let n = plan.normal.map_or([0.0; 3], |[a, b, c]| [value(a, k), value(b, k), value(c, k)]);
         let c = plan.color.map_or([0; 3], |i| {
             let bits = start(i, k)
                 .and_then(|s| data.get(s..s.checked_add(4)?))
@@ -485,21 +454,16 @@ fn decompress(body: &[u8], header: &Header, name: &str) -> Result<Vec<u8>> {
             ),
         ));
     }
-    let stream = body
-        .get(8..)
-        .and_then(|s| s.get(..packed as usize))
-        .ok_or_else(|| {
-            parse_error(
-                name,
-                format!(
-                    "byte {at}: compressed size {packed} but only {} bytes follow",
-                    body.len().saturating_sub(8)
-                ),
-            )
-        })?;
-    let limit = u64::from(packed)
-        .saturating_mul(LZF_MAX_EXPANSION)
-        .min(MAX_DECOMPRESSED_BYTES);
+    let stream = body.get(8..).and_then(|s| s.get(..packed as usize)).ok_or_else(|| {
+        parse_error(
+            name,
+            format!(
+                "byte {at}: compressed size {packed} but only {} bytes follow",
+                body.len().saturating_sub(8)
+            ),
+        )
+    })?;
+    let limit = u64::from(packed).saturating_mul(LZF_MAX_EXPANSION).min(MAX_DECOMPRESSED_BYTES);
     if u64::from(unpacked) > limit {
         return Err(Error::TooLarge {
             path: PathBuf::from(name),
@@ -563,14 +527,7 @@ mod tests {
 
     /// Fields out of order, COUNT > 1, mixed sizes, rgba as U4.
     fn binary_points() -> (String, Vec<u8>) {
-        let h = header(
-            "rgba _ z y x",
-            "4 1 8 4 2",
-            "U U F F I",
-            "1 3 1 1 1",
-            2,
-            "binary",
-        );
+        let h = header("rgba _ z y x", "4 1 8 4 2", "U U F F I", "1 3 1 1 1", 2, "binary");
         let mut body = Vec::new();
         for (i, rgba) in [0x11_22_33_44u32, 0xaa_bb_cc_dd].into_iter().enumerate() {
             body.extend_from_slice(&rgba.to_le_bytes());
@@ -589,10 +546,7 @@ mod tests {
         file.extend_from_slice(&body);
         let p = parse(&file, "m").unwrap();
         assert_eq!(p.positions[1].coords.as_slice(), &[-7.0, -1.0, 1.5]);
-        assert_eq!(
-            p.colors.unwrap(),
-            vec![[0x22, 0x33, 0x44], [0xbb, 0xcc, 0xdd]]
-        );
+        assert_eq!(p.colors.unwrap(), vec![[0x22, 0x33, 0x44], [0xbb, 0xcc, 0xdd]]);
         let e = msg(parse(&file[..file.len() - 1], "m"));
         assert!(e.contains("only 41 bytes follow"), "{e}");
     }
@@ -633,15 +587,8 @@ mod tests {
 
     #[test]
     fn rejects_a_compressed_size_that_cannot_expand_that_far() {
-        let mut file = header(
-            "x y z",
-            "4 4 4",
-            "F F F",
-            "1 1 1",
-            100_000_000,
-            "binary_compressed",
-        )
-        .into_bytes();
+        let mut file = header("x y z", "4 4 4", "F F F", "1 1 1", 100_000_000, "binary_compressed")
+            .into_bytes();
         file.extend_from_slice(&4u32.to_le_bytes());
         file.extend_from_slice(&1_200_000_000u32.to_le_bytes());
         file.extend_from_slice(&[0, 0, 0, 0]);
@@ -651,24 +598,11 @@ mod tests {
 
     #[test]
     fn rejects_huge_counts_and_truncation() {
-        let file = header(
-            "x y z",
-            "4 4 4",
-            "F F F",
-            "1 1 1",
-            1_000_000_000_000,
-            "binary",
-        ) + "0123";
+        let file = header("x y z", "4 4 4", "F F F", "1 1 1", 1_000_000_000_000, "binary") + "0123";
         let e = msg(parse(file.as_bytes(), "m"));
         assert!(e.contains("declares 1000000000000 points"), "{e}");
-        let file = header(
-            "x y z",
-            "4 4 4",
-            "F F F",
-            "1 1 1",
-            1_000_000_000_000,
-            "ascii",
-        ) + "1 2 3\n";
+        let file =
+            header("x y z", "4 4 4", "F F F", "1 1 1", 1_000_000_000_000, "ascii") + "1 2 3\n";
         let e = msg(parse(file.as_bytes(), "m"));
         assert!(e.contains("ends after 1 points"), "{e}");
         let file = header("x y z", "4 4 4", "F F F", "1 1 1", 2, "ascii") + "1 2 3\n4 5\n";
@@ -680,25 +614,13 @@ mod tests {
     fn rejects_bad_headers() {
         assert!(msg(parse(b"", "m")).contains("empty"));
         assert!(msg(parse(b"PLY\nDATA ascii\n", "m")).contains("not a PCD file"));
-        let e = msg(parse(
-            header("x y z", "4 4 4", "F F Q", "1 1 1", 1, "ascii").as_bytes(),
-            "m",
-        ));
+        let e = msg(parse(header("x y z", "4 4 4", "F F Q", "1 1 1", 1, "ascii").as_bytes(), "m"));
         assert!(e.contains("TYPE Q with SIZE 4"), "{e}");
-        let e = msg(parse(
-            header("x y z", "4 4", "F F F", "1 1 1", 1, "ascii").as_bytes(),
-            "m",
-        ));
+        let e = msg(parse(header("x y z", "4 4", "F F F", "1 1 1", 1, "ascii").as_bytes(), "m"));
         assert!(e.contains("SIZE has 2"), "{e}");
-        let e = msg(parse(
-            header("x y", "4 4", "F F", "1 1", 1, "ascii").as_bytes(),
-            "m",
-        ));
+        let e = msg(parse(header("x y", "4 4", "F F", "1 1", 1, "ascii").as_bytes(), "m"));
         assert!(e.contains("lacks one of x, y, z"), "{e}");
-        let e = msg(parse(
-            header("x y z", "4 4 4", "F F F", "1 1 1", 1, "lzma").as_bytes(),
-            "m",
-        ));
+        let e = msg(parse(header("x y z", "4 4 4", "F F F", "1 1 1", 1, "lzma").as_bytes(), "m"));
         assert!(e.contains("unsupported"), "{e}");
         let file =
             header("x y z", "4 4 4", "F F F", "1 1 1", 1, "ascii").replace("POINTS 1", "POINTS 2");

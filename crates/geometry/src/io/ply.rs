@@ -122,9 +122,7 @@ pub(crate) fn parse(bytes: &[u8], name: &str) -> Result<RawMesh> {
     let body = bytes.get(header.body_offset..).unwrap_or_default();
     match header.encoding {
         Encoding::Ascii => {
-            let mut src = AsciiSource {
-                tokens: Tokens::new(body, header.body_line, None, name),
-            };
+            let mut src = AsciiSource { tokens: Tokens::new(body, header.body_line, None, name) };
             read_body(&mut src, &header, name)
         }
         Encoding::BinaryLittleEndian | Encoding::BinaryBigEndian => {
@@ -152,10 +150,7 @@ fn parse_header(bytes: &[u8], name: &str) -> Result<Header> {
         let Some(len) = rest.iter().position(|&b| b == b'\n') else {
             return Err(parse_error(
                 name,
-                format!(
-                    "the header ends at line {} without `end_header`",
-                    line_no + 1
-                ),
+                format!("the header ends at line {} without `end_header`", line_no + 1),
             ));
         };
         line_no += 1;
@@ -194,10 +189,7 @@ fn parse_header(bytes: &[u8], name: &str) -> Result<Header> {
                     Some("binary_little_endian") => Encoding::BinaryLittleEndian,
                     Some("binary_big_endian") => Encoding::BinaryBigEndian,
                     other => {
-                        return Err(err(format!(
-                            "unknown format `{}`",
-                            other.unwrap_or_default()
-                        )));
+                        return Err(err(format!("unknown format `{}`", other.unwrap_or_default())));
                     }
                 });
             }
@@ -211,11 +203,7 @@ fn parse_header(bytes: &[u8], name: &str) -> Result<Header> {
                 if elements.len() >= MAX_HEADER_ENTRIES {
                     return Err(err(format!("more than {MAX_HEADER_ENTRIES} elements")));
                 }
-                elements.push(Element {
-                    name: el_name.to_owned(),
-                    count,
-                    properties: Vec::new(),
-                });
+                elements.push(Element { name: el_name.to_owned(), count, properties: Vec::new() });
             }
             "property" => {
                 let property = parse_property(&mut words).map_err(err)?;
@@ -229,20 +217,12 @@ fn parse_header(bytes: &[u8], name: &str) -> Result<Header> {
             }
             "end_header" => break,
             other => {
-                return Err(err(format!(
-                    "unknown header keyword `{}`",
-                    show(other.as_bytes())
-                )));
+                return Err(err(format!("unknown header keyword `{}`", show(other.as_bytes()))));
             }
         }
     }
     let encoding = encoding.ok_or_else(|| parse_error(name, "the header has no `format` line"))?;
-    Ok(Header {
-        encoding,
-        elements,
-        body_offset: pos,
-        body_line: line_no + 1,
-    })
+    Ok(Header { encoding, elements, body_offset: pos, body_line: line_no + 1 })
 }
 
 fn parse_property<'a>(words: &mut impl Iterator<Item = &'a str>) -> Result<Property, String> {
@@ -256,20 +236,12 @@ fn parse_property<'a>(words: &mut impl Iterator<Item = &'a str>) -> Result<Prope
         if count.is_float() {
             return Err("a list length must have an integer type".to_owned());
         }
-        Kind::List {
-            count,
-            item: scalar(words.next())?,
-        }
+        Kind::List { count, item: scalar(words.next())? }
     } else {
         Kind::Scalar(scalar(first)?)
     };
-    let name = words
-        .next()
-        .ok_or_else(|| "`property` needs a name".to_owned())?;
-    Ok(Property {
-        name: name.to_owned(),
-        kind,
-    })
+    let name = words.next().ok_or_else(|| "`property` needs a name".to_owned())?;
+    Ok(Property { name: name.to_owned(), kind })
 }
 
 /// Why a value could not be read.
@@ -305,9 +277,7 @@ impl Source for AsciiSource<'_> {
             Scalar::F32 => parse_f32(token).map(f64::from),
             Scalar::F64 => parse_f64(token),
             // Integers are exact as i64; some writers print integer properties as `1.0`.
-            _ => parse_i64(token)
-                .map(|v| v as f64)
-                .or_else(|| parse_f64(token)),
+            _ => parse_i64(token).map(|v| v as f64).or_else(|| parse_f64(token)),
         };
         value.ok_or_else(|| Miss::Bad(format!("expected a number, found `{}`", show(token))))
     }
@@ -347,11 +317,8 @@ struct BinarySource<'a> {
 impl BinarySource<'_> {
     fn take<const N: usize>(&mut self) -> Result<[u8; N], Miss> {
         let end = self.pos.checked_add(N).ok_or(Miss::End)?;
-        let bytes: [u8; N] = self
-            .data
-            .get(self.pos..end)
-            .and_then(|s| s.try_into().ok())
-            .ok_or(Miss::End)?;
+        let bytes: [u8; N] =
+            self.data.get(self.pos..end).and_then(|s| s.try_into().ok()).ok_or(Miss::End)?;
         self.pos = end;
         Ok(bytes)
     }
@@ -370,11 +337,7 @@ impl BinarySource<'_> {
 macro_rules! decode {
     ($self:ident, $t:ty) => {{
         let b = $self.take()?;
-        f64::from(if $self.big_endian {
-            <$t>::from_be_bytes(b)
-        } else {
-            <$t>::from_le_bytes(b)
-        })
+        f64::from(if $self.big_endian { <$t>::from_be_bytes(b) } else { <$t>::from_le_bytes(b) })
     }};
 }
 
@@ -439,9 +402,7 @@ fn as_index(value: f64, what: &str) -> Result<u32, Miss> {
         // Checked above: integral and within u32.
         Ok(value as u32)
     } else {
-        Err(Miss::Bad(format!(
-            "{what} {value} is not a non-negative 32-bit integer"
-        )))
+        Err(Miss::Bad(format!("{what} {value} is not a non-negative 32-bit integer")))
     }
 }
 
@@ -452,9 +413,8 @@ fn read_body<S: Source>(src: &mut S, header: &Header, name: &str) -> Result<RawM
         let min_row = element.min_row_bytes(header.encoding);
         let needed = checked_bytes(name, &element.name, element.count, min_row)?;
         // An ascii file may omit the separator after its last value.
-        let available = src
-            .remaining()
-            .saturating_add(usize::from(header.encoding == Encoding::Ascii));
+        let available =
+            src.remaining().saturating_add(usize::from(header.encoding == Encoding::Ascii));
         if needed > available {
             return Err(parse_error(
                 name,
@@ -493,8 +453,7 @@ fn read_body<S: Source>(src: &mut S, header: &Header, name: &str) -> Result<RawM
             // Rows without properties occupy no bytes, whatever their count.
         } else if let Some(row_bytes) = element.fixed_row_bytes() {
             let scalars = element.properties.len();
-            src.skip_rows(element.count, row_bytes, scalars)
-                .map_err(|m| at_row(src, 0, m))?;
+            src.skip_rows(element.count, row_bytes, scalars).map_err(|m| at_row(src, 0, m))?;
         } else {
             for row in 0..element.count {
                 for p in &element.properties {
@@ -526,11 +485,8 @@ fn read_vertices<S: Source>(
     min_row: usize,
     at_row: &impl Fn(&S, u64, Miss) -> crate::Error,
 ) -> Result<RawPoints> {
-    let slots: Vec<(Kind, Slot)> = element
-        .properties
-        .iter()
-        .map(|p| (p.kind, slot_of(&p.name)))
-        .collect();
+    let slots: Vec<(Kind, Slot)> =
+        element.properties.iter().map(|p| (p.kind, slot_of(&p.name))).collect();
     let has = |want: fn(Slot) -> Option<usize>| {
         let mut seen = [false; 3];
         for (kind, slot) in &slots {
@@ -562,10 +518,8 @@ fn read_vertices<S: Source>(
             _ => None,
         }),
     };
-    let mut points = RawPoints::with_capacity(
-        prealloc(element.count, src.remaining(), min_row),
-        attributes,
-    );
+    let mut points =
+        RawPoints::with_capacity(prealloc(element.count, src.remaining(), min_row), attributes);
     for row in 0..element.count {
         let mut p = [0f32; 3];
         let mut n = [0f32; 3];
@@ -755,10 +709,7 @@ mod tests {
     fn rejects_unknown_types_and_keywords() {
         let text = "ply\nformat ascii 1.0\nelement vertex 1\nproperty float128 x\nend_header\n";
         let e = msg(parse(text.as_bytes(), "m"));
-        assert!(
-            e.contains("line 4: unknown property type `float128`"),
-            "{e}"
-        );
+        assert!(e.contains("line 4: unknown property type `float128`"), "{e}");
         let text = "ply\nformat ascii 1.0\nbogus\nend_header\n";
         assert!(msg(parse(text.as_bytes(), "m")).contains("unknown header keyword"));
         let text = "ply\nformat ascii 2.0\nproperty float x\nend_header\n";
@@ -772,15 +723,9 @@ mod tests {
     #[test]
     fn rejects_truncated_bodies() {
         let e = msg(parse(&ascii("1.5 2.5 3.5\n4 5"), "m"));
-        assert!(
-            e.contains("line 10: element `vertex` row 1 of 2: unexpected end"),
-            "{e}"
-        );
+        assert!(e.contains("line 10: element `vertex` row 1 of 2: unexpected end"), "{e}");
         let e = msg(parse(&ascii("1 2 3\n4 5"), "m"));
-        assert!(
-            e.contains("rows of at least 6 bytes, but only 9 bytes remain"),
-            "{e}"
-        );
+        assert!(e.contains("rows of at least 6 bytes, but only 9 bytes remain"), "{e}");
         let full = binary(false);
         for cut in [1, 5, 40] {
             let e = msg(parse(&full[..full.len() - cut], "m"));

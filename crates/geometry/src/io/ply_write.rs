@@ -60,10 +60,7 @@ fn encode(cloud: &PointCloud) -> Vec<u8> {
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     // Unique per process and call, so concurrent writers never share a temporary file.
     static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let io = |p: &Path, source| Error::Io {
-        path: p.to_path_buf(),
-        source,
-    };
+    let io = |p: &Path, source| Error::Io { path: p.to_path_buf(), source };
     let file_name = path
         .file_name()
         .ok_or_else(|| {
@@ -112,10 +109,8 @@ mod tests {
     #[test]
     fn round_trips_positions_normals_and_colours_exactly() {
         let d = dir("roundtrip");
-        let positions = vec![
-            Point3::new(0.1f32, -2.5, 3.0e7),
-            Point3::new(f32::MIN_POSITIVE, 1.0 / 3.0, -0.0),
-        ];
+        let positions =
+            vec![Point3::new(0.1f32, -2.5, 3.0e7), Point3::new(f32::MIN_POSITIVE, 1.0 / 3.0, -0.0)];
         let cloud = PointCloud::new(positions.clone())
             .with_normals(vec![Vector3::x(), Vector3::new(0.6, 0.8, 0.0)])
             .unwrap()
@@ -124,9 +119,7 @@ mod tests {
         for c in [
             cloud.clone(),
             PointCloud::new(positions.clone()),
-            PointCloud::new(positions)
-                .with_colors(vec![[9; 3]; 2])
-                .unwrap(),
+            PointCloud::new(positions).with_colors(vec![[9; 3]; 2]).unwrap(),
         ] {
             let path = d.join("c.ply");
             write_ply(&path, &c).unwrap();
@@ -135,10 +128,8 @@ mod tests {
             assert_eq!(report.dropped_non_finite, 0);
         }
         // No temporary file is left behind.
-        let names: Vec<_> = std::fs::read_dir(&d)
-            .unwrap()
-            .map(|e| e.unwrap().file_name())
-            .collect();
+        let names: Vec<_> =
+            std::fs::read_dir(&d).unwrap().map(|e| e.unwrap().file_name()).collect();
         assert_eq!(names, vec![std::ffi::OsString::from("c.ply")]);
         std::fs::remove_dir_all(&d).unwrap();
     }

@@ -86,22 +86,13 @@ impl RawPoints {
         if let Some(c) = colors {
             cloud = cloud.with_colors(c)?;
         }
-        let report = LoadReport {
-            format,
-            points_read,
-            dropped_non_finite: dropped,
-            gzip: false,
-        };
+        let report = LoadReport { format, points_read, dropped_non_finite: dropped, gzip: false };
         Ok((cloud, report))
     }
 }
 
 fn keep_where<T>(values: Vec<T>, keep: &[bool]) -> Vec<T> {
-    values
-        .into_iter()
-        .zip(keep)
-        .filter_map(|(x, &k)| k.then_some(x))
-        .collect()
+    values.into_iter().zip(keep).filter_map(|(x, &k)| k.then_some(x)).collect()
 }
 
 /// An 8-bit colour channel from a stored value: integers are clamped to 0..=255, floats are
@@ -122,13 +113,7 @@ mod tests {
 
     #[test]
     fn finish_drops_non_finite_points_with_their_attributes() {
-        let mut raw = RawPoints::with_capacity(
-            3,
-            Attributes {
-                normals: true,
-                colors: true,
-            },
-        );
+        let mut raw = RawPoints::with_capacity(3, Attributes { normals: true, colors: true });
         raw.push([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1, 2, 3]);
         raw.push([f32::NAN, 0.0, 0.0], [0.0, 1.0, 0.0], [4, 5, 6]);
         raw.push([1.0, f32::INFINITY, 0.0], [0.0, 1.0, 0.0], [4, 5, 6]);

@@ -17,8 +17,7 @@ fn is_content(line: &str) -> bool {
 }
 
 fn numbers(line: &str) -> impl Iterator<Item = &str> {
-    line.split(|c: char| c.is_whitespace() || c == ',')
-        .filter(|t| !t.is_empty())
+    line.split(|c: char| c.is_whitespace() || c == ',').filter(|t| !t.is_empty())
 }
 
 /// The rigid transform of a homogeneous matrix, named `what` in errors.
@@ -47,10 +46,7 @@ pub fn parse_transform(text: &str, name: &str) -> Result<Isometry3<f64>> {
                 parse_error(name, format!("line {}: `{token}` is not a number", i + 1))
             })?;
             if values.len() == 16 {
-                return Err(parse_error(
-                    name,
-                    "more than 16 numbers: expected a 4×4 matrix",
-                ));
+                return Err(parse_error(name, "more than 16 numbers: expected a 4×4 matrix"));
             }
             values.push(v);
         }
@@ -86,11 +82,8 @@ pub fn read_transform(path: &Path) -> Result<Isometry3<f64>> {
 /// rigid.
 pub fn parse_named_poses(text: &str, name: &str) -> Result<Vec<(String, Isometry3<f64>)>> {
     let mut poses = Vec::new();
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| is_content(l))
-        .map(|(i, l)| (i + 1, l.trim()));
+    let mut lines =
+        text.lines().enumerate().filter(|(_, l)| is_content(l)).map(|(i, l)| (i + 1, l.trim()));
     while let Some((name_line, pose_name)) = lines.next() {
         if numbers(pose_name).all(|t| t.parse::<f64>().is_ok()) {
             return Err(parse_error(
@@ -121,11 +114,7 @@ pub fn parse_named_poses(text: &str, name: &str) -> Result<Vec<(String, Isometry
         }
         poses.push((
             pose_name.to_owned(),
-            rigid(
-                &values,
-                name,
-                &format!("the pose `{pose_name}` (line {name_line})"),
-            )?,
+            rigid(&values, name, &format!("the pose `{pose_name}` (line {name_line})"))?,
         ));
     }
     Ok(poses)
@@ -148,11 +137,8 @@ pub fn read_named_poses(path: &Path) -> Result<Vec<(String, Isometry3<f64>)>> {
 /// [`Error::Parse`] for a header without all of `gT00`..`gT33`, a row with a missing or
 /// non-numeric entry, or a matrix that is not rigid.
 pub fn parse_pose_list_csv(text: &str, name: &str) -> Result<Vec<(String, Isometry3<f64>)>> {
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| is_content(l))
-        .map(|(i, l)| (i + 1, l));
+    let mut lines =
+        text.lines().enumerate().filter(|(_, l)| is_content(l)).map(|(i, l)| (i + 1, l));
     let Some((header_line, header)) = lines.next() else {
         return Err(parse_error(name, "empty pose list"));
     };
@@ -161,10 +147,7 @@ pub fn parse_pose_list_csv(text: &str, name: &str) -> Result<Vec<(String, Isomet
     for (k, slot) in entry_column.iter_mut().enumerate() {
         let want = format!("gT{}{}", k / 4, k % 4);
         *slot = columns.iter().position(|c| *c == want).ok_or_else(|| {
-            parse_error(
-                name,
-                format!("line {header_line}: the header has no `{want}` column"),
-            )
+            parse_error(name, format!("line {header_line}: the header has no `{want}` column"))
         })?;
     }
     let mut poses = Vec::new();
@@ -185,10 +168,7 @@ pub fn parse_pose_list_csv(text: &str, name: &str) -> Result<Vec<(String, Isomet
                 )
             })?;
         }
-        poses.push((
-            reading.to_owned(),
-            rigid(&values, name, &format!("line {line_no}"))?,
-        ));
+        poses.push((reading.to_owned(), rigid(&values, name, &format!("line {line_no}"))?));
     }
     Ok(poses)
 }
@@ -202,10 +182,7 @@ pub fn read_pose_list_csv(path: &Path) -> Result<Vec<(String, Isometry3<f64>)>> 
 }
 
 fn read_text(path: &Path) -> Result<String> {
-    let io = |source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    };
+    let io = |source| Error::Io { path: path.to_path_buf(), source };
     let size = std::fs::metadata(path).map_err(io)?.len();
     if size > MAX_FILE_BYTES {
         return Err(Error::TooLarge {
@@ -241,18 +218,12 @@ mod tests {
 
     #[test]
     fn rejects_bad_matrices_with_the_file_name() {
-        let e = parse_transform("1 0 0 0\n0 1 0 0\n", "t.txt")
-            .unwrap_err()
-            .to_string();
+        let e = parse_transform("1 0 0 0\n0 1 0 0\n", "t.txt").unwrap_err().to_string();
         assert!(e.starts_with("t.txt: 8 numbers, expected 16"), "{e}");
         let e = parse_transform("1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n5\n", "t.txt").unwrap_err();
         assert!(e.to_string().contains("more than 16"), "{e}");
         let e = parse_transform("2 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1", "t.txt").unwrap_err();
-        assert!(
-            e.to_string()
-                .contains("t.txt: the matrix: not a rigid transform"),
-            "{e}"
-        );
+        assert!(e.to_string().contains("t.txt: the matrix: not a rigid transform"), "{e}");
         let e = parse_transform("1 0 0 x", "t.txt").unwrap_err().to_string();
         assert!(e.contains("line 1: `x`"), "{e}");
     }
@@ -269,15 +240,9 @@ mod tests {
         let e = parse_named_poses("a.ply\n1 0 0 0\n0 1 0 0\n", "p").unwrap_err();
         assert!(e.to_string().contains("ends after row 2"), "{e}");
         let e = parse_named_poses("1 0 0 0\n", "p").unwrap_err();
-        assert!(
-            e.to_string().contains("line 1: expected a pose name"),
-            "{e}"
-        );
+        assert!(e.to_string().contains("line 1: expected a pose name"), "{e}");
         let e = parse_named_poses("a\n1 0 0\n", "p").unwrap_err();
-        assert!(
-            e.to_string().contains("line 2: expected four numbers"),
-            "{e}"
-        );
+        assert!(e.to_string().contains("line 2: expected four numbers"), "{e}");
     }
 
     #[test]

@@ -28,9 +28,8 @@ pub fn sample_surface(mesh: &TriangleMesh, n_points: usize, seed: u64) -> Result
             reason: "must be at least 1",
         });
     }
-    let triangles: Vec<[Point3<f32>; 3]> = (0..mesh.triangles().len())
-        .filter_map(|i| mesh.triangle(i))
-        .collect();
+    let triangles: Vec<[Point3<f32>; 3]> =
+        (0..mesh.triangles().len()).filter_map(|i| mesh.triangle(i)).collect();
     let mut cumulative_area = Vec::with_capacity(triangles.len());
     let mut total = 0.0f64;
     // Where `r · total` rounds up to `total` itself, the last triangle with area is picked.
@@ -118,11 +117,7 @@ mod tests {
     #[test]
     fn rejects_zero_area_and_zero_points() {
         let flat = TriangleMesh::new(
-            vec![
-                Point3::origin(),
-                Point3::new(1.0, 0.0, 0.0),
-                Point3::new(2.0, 0.0, 0.0),
-            ],
+            vec![Point3::origin(), Point3::new(1.0, 0.0, 0.0), Point3::new(2.0, 0.0, 0.0)],
             vec![[0, 1, 2]],
         )
         .unwrap();

@@ -75,13 +75,7 @@ impl<'a> Tokens<'a> {
         comment: Option<u8>,
         name: &'a str,
     ) -> Self {
-        Self {
-            bytes,
-            pos: 0,
-            line: first_line,
-            comment,
-            name,
-        }
+        Self { bytes, pos: 0, line: first_line, comment, name }
     }
 
     /// The current line number (1-based), for error messages.
@@ -228,10 +222,7 @@ mod tests {
         assert_eq!(t.f32("c").unwrap(), 3.0);
         assert_eq!(t.line(), 7);
         let err = t.f32("x").unwrap_err().to_string();
-        assert!(
-            err.contains("line 7") && err.contains("end of file"),
-            "{err}"
-        );
+        assert!(err.contains("line 7") && err.contains("end of file"), "{err}");
     }
 
     #[test]
@@ -244,10 +235,7 @@ mod tests {
         assert_eq!(parse_i64(b"7.0"), None);
         let mut t = Tokens::new(b"abc", 1, None, "m");
         let err = t.f32("x coordinate").unwrap_err().to_string();
-        assert!(
-            err.contains("`abc`") && err.contains("x coordinate"),
-            "{err}"
-        );
+        assert!(err.contains("`abc`") && err.contains("x coordinate"), "{err}");
     }
 
     #[test]

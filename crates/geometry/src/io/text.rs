@@ -46,9 +46,7 @@ pub(crate) fn parse(bytes: &[u8], name: &str) -> Result<RawPoints> {
     }
     let mut content = lines(bytes).filter(|(_, line)| {
         let mut words = values(line);
-        words
-            .next()
-            .is_some_and(|first| first.first() != Some(&b'#'))
+        words.next().is_some_and(|first| first.first() != Some(&b'#'))
     });
     let Some((first_no, first)) = content.next() else {
         return Err(parse_error(name, "the file holds no point"));
@@ -74,20 +72,14 @@ pub(crate) fn parse(bytes: &[u8], name: &str) -> Result<RawPoints> {
         }
     } else {
         from_header(first).ok_or_else(|| {
-            parse_error(
-                name,
-                format!("line {first_no}: the header names no x, y and z columns"),
-            )
+            parse_error(name, format!("line {first_no}: the header names no x, y and z columns"))
         })?
     };
     let needed = columns.needed();
     let newlines = bytes.iter().filter(|&&b| b == b'\n').count() + 1;
     let mut points = RawPoints::with_capacity(
         newlines,
-        Attributes {
-            normals: columns.normal.is_some(),
-            colors: columns.color.is_some(),
-        },
+        Attributes { normals: columns.normal.is_some(), colors: columns.color.is_some() },
     );
     let mut row: Vec<&[u8]> = Vec::with_capacity(needed);
     for (line_no, line) in pending.into_iter().chain(content) {
@@ -95,10 +87,7 @@ pub(crate) fn parse(bytes: &[u8], name: &str) -> Result<RawPoints> {
         row.extend(values(line));
         let err = |msg: String| parse_error(name, format!("line {line_no}: {msg}"));
         if row.len() < needed {
-            return Err(err(format!(
-                "{} values, expected at least {needed}",
-                row.len()
-            )));
+            return Err(err(format!("{} values, expected at least {needed}", row.len())));
         }
         let value = |i: usize| -> Result<f32> {
             let token = row.get(i).copied().unwrap_or_default();
@@ -124,19 +113,13 @@ pub(crate) fn parse(bytes: &[u8], name: &str) -> Result<RawPoints> {
 }
 
 fn positional(n_columns: usize) -> Columns {
-    Columns {
-        position: [0, 1, 2],
-        normal: (n_columns == 6).then_some([3, 4, 5]),
-        color: None,
-    }
+    Columns { position: [0, 1, 2], normal: (n_columns == 6).then_some([3, 4, 5]), color: None }
 }
 
 fn from_header(line: &[u8]) -> Option<Columns> {
     let names: Vec<String> = values(line)
         .map(|t| {
-            String::from_utf8_lossy(t)
-                .trim_matches(|c| c == '"' || c == '\'')
-                .to_ascii_lowercase()
+            String::from_utf8_lossy(t).trim_matches(|c| c == '"' || c == '\'').to_ascii_lowercase()
         })
         .collect();
     let find = |options: &[&str]| names.iter().position(|n| options.contains(&n.as_str()));

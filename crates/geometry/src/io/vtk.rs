@@ -34,10 +34,7 @@ pub(crate) fn parse(bytes: &[u8], name: &str) -> Result<RawPoints> {
     if !encoding.eq_ignore_ascii_case(b"ASCII") {
         return Err(parse_error(
             name,
-            format!(
-                "line 3: expected `ASCII` or `BINARY`, found `{}`",
-                show(encoding)
-            ),
+            format!("line 3: expected `ASCII` or `BINARY`, found `{}`", show(encoding)),
         ));
     }
     // Line 4 onwards is free-form tokens; offset of line 4 = length of the first three lines.
@@ -50,10 +47,7 @@ pub(crate) fn parse(bytes: &[u8], name: &str) -> Result<RawPoints> {
     match t.next_token() {
         Some(b"POLYDATA" | b"UNSTRUCTURED_GRID") => {}
         Some(other) => {
-            return Err(unsupported(
-                name,
-                format!("line {}: DATASET {}", t.line(), show(other)),
-            ));
+            return Err(unsupported(name, format!("line {}: DATASET {}", t.line(), show(other))));
         }
         None => return Err(t.error("expected a dataset type")),
     }
@@ -71,25 +65,15 @@ pub(crate) fn parse(bytes: &[u8], name: &str) -> Result<RawPoints> {
     let capacity = prealloc(n, t.remaining(), 6);
     let mut positions = Vec::with_capacity(capacity);
     for _ in 0..n {
-        positions.push([
-            t.f32("a coordinate")?,
-            t.f32("a coordinate")?,
-            t.f32("a coordinate")?,
-        ]);
+        positions.push([t.f32("a coordinate")?, t.f32("a coordinate")?, t.f32("a coordinate")?]);
     }
     let normals = skip_to_normals(&mut t, n)?;
     let mut points = RawPoints::with_capacity(
         positions.len(),
-        Attributes {
-            normals: normals.is_some(),
-            colors: false,
-        },
+        Attributes { normals: normals.is_some(), colors: false },
     );
     for (i, p) in positions.into_iter().enumerate() {
-        let normal = normals
-            .as_ref()
-            .and_then(|v| v.get(i).copied())
-            .unwrap_or_default();
+        let normal = normals.as_ref().and_then(|v| v.get(i).copied()).unwrap_or_default();
         points.push(p, normal, [0; 3]);
     }
     Ok(points)
@@ -236,20 +220,11 @@ mod tests {
         let err = parse(bin.as_bytes(), "m").unwrap_err();
         assert!(matches!(err, crate::Error::Unsupported { .. }), "{err}");
         assert!(msg(parse(b"ply\n", "m")).contains("not a legacy VTK file"));
-        let e = msg(parse(
-            format!("{HEAD}POINTS 2 float\n1 2 3\n4 5\n").as_bytes(),
-            "m",
-        ));
+        let e = msg(parse(format!("{HEAD}POINTS 2 float\n1 2 3\n4 5\n").as_bytes(), "m"));
         assert!(e.contains("line 7: unexpected end of file"), "{e}");
-        let e = msg(parse(
-            format!("{HEAD}POINTS 1 float\n1 x 3\n").as_bytes(),
-            "m",
-        ));
+        let e = msg(parse(format!("{HEAD}POINTS 1 float\n1 x 3\n").as_bytes(), "m"));
         assert!(e.contains("line 6") && e.contains("`x`"), "{e}");
-        let e = msg(parse(
-            format!("{HEAD}POINTS 1000000000000 float\n1 2 3\n").as_bytes(),
-            "m",
-        ));
+        let e = msg(parse(format!("{HEAD}POINTS 1000000000000 float\n1 2 3\n").as_bytes(), "m"));
         assert!(e.contains("unexpected end of file"), "{e}");
         let text = "# vtk DataFile Version 3.0\nd\nASCII\nDATASET STRUCTURED_POINTS\n";
         assert!(msg(parse(text.as_bytes(), "m")).contains("unsupported"));

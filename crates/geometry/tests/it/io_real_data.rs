@@ -33,10 +33,7 @@ const CLOUDS: &[(&str, usize)] = &[
     ("3dmatch/7-scenes-redkitchen/cloud_bin_0.ply", 258342),
     ("3dmatch/7-scenes-redkitchen/cloud_bin_1.ply", 268977),
     ("3dmatch/moved-pair/cloud_bin_0_moved.ply", 258342),
-    (
-        "3dmatch/sun3d-home_at-home_at_scan1_2013_jan_1/cloud_bin_2.ply",
-        347060,
-    ),
+    ("3dmatch/sun3d-home_at-home_at_scan1_2013_jan_1/cloud_bin_2.ply", 347060),
     ("3dmatch/voxelized-pair/ref.ply", 18977),
     ("3dmatch/voxelized-pair/src.ply", 15953),
     ("bunny/scans/bun000.ply", 40256),
@@ -142,9 +139,7 @@ const MESHES: &[(&str, usize, usize)] = &[
 /// Whether `rel` is a file that should appear in one of the tables above.
 fn is_cloud_or_mesh(rel: &str) -> bool {
     let name = rel.rsplit('/').next().unwrap_or(rel);
-    [".ply", ".ply.gz", ".pcd", ".vtk", ".off", ".obj"]
-        .iter()
-        .any(|ext| name.ends_with(ext))
+    [".ply", ".ply.gz", ".pcd", ".vtk", ".off", ".obj"].iter().any(|ext| name.ends_with(ext))
         || (name.starts_with("car_cloud") && name.ends_with(".csv"))
 }
 
@@ -154,11 +149,7 @@ fn walk(dir: &Path, root: &Path, out: &mut BTreeSet<String>) {
         if path.is_dir() {
             walk(&path, root, out);
         } else {
-            let rel = path
-                .strip_prefix(root)
-                .unwrap()
-                .to_string_lossy()
-                .replace('\\', "/");
+            let rel = path.strip_prefix(root).unwrap().to_string_lossy().replace('\\', "/");
             if is_cloud_or_mesh(&rel) {
                 out.insert(rel);
             }
@@ -186,20 +177,10 @@ fn every_cloud_loads_with_its_declared_point_count() {
     for &(rel, expected) in CLOUDS {
         let (cloud, report) =
             read_cloud_with_report(&data.join(rel)).unwrap_or_else(|e| panic!("{rel}: {e}"));
-        println!(
-            "{rel:<68} {:>8} {:>8}",
-            cloud.len(),
-            report.dropped_non_finite
-        );
+        println!("{rel:<68} {:>8} {:>8}", cloud.len(), report.dropped_non_finite);
         assert_eq!(cloud.len() + report.dropped_non_finite, expected, "{rel}");
         assert_eq!(report.dropped_non_finite, 0, "{rel}");
-        assert!(
-            cloud
-                .positions()
-                .iter()
-                .all(|p| p.iter().all(|v| v.is_finite())),
-            "{rel}"
-        );
+        assert!(cloud.positions().iter().all(|p| p.iter().all(|v| v.is_finite())), "{rel}");
     }
 }
 
@@ -213,33 +194,16 @@ fn attributes_are_found_where_the_files_have_them() {
     ];
     for rel in with_normals {
         let cloud = read_cloud(&data.join(rel)).unwrap();
-        let normals = cloud
-            .normals()
-            .unwrap_or_else(|| panic!("{rel}: no normals"));
-        let unit = normals
-            .iter()
-            .filter(|n| (n.norm() - 1.0).abs() < 1e-3)
-            .count();
-        assert!(
-            unit * 10 >= normals.len() * 9,
-            "{rel}: {unit} of {} unit",
-            normals.len()
-        );
+        let normals = cloud.normals().unwrap_or_else(|| panic!("{rel}: no normals"));
+        let unit = normals.iter().filter(|n| (n.norm() - 1.0).abs() < 1e-3).count();
+        assert!(unit * 10 >= normals.len() * 9, "{rel}: {unit} of {} unit", normals.len());
     }
     let o3d = read_cloud(&data.join("pcd/o3d_feature_cloud_bin_0.pcd")).unwrap();
     let colors = o3d.colors().unwrap();
-    assert!(
-        colors.iter().any(|c| c != &colors[0]),
-        "colours are all equal"
-    );
+    assert!(colors.iter().any(|c| c != &colors[0]), "colours are all equal");
     let coff = read_cloud(&data.join("meshes/cgal/cactus.off")).unwrap();
     assert_eq!(coff.colors().unwrap()[0], [192, 192, 192]);
-    assert!(
-        read_cloud(&data.join("meshes/cgal/cow.off"))
-            .unwrap()
-            .colors()
-            .is_none()
-    );
+    assert!(read_cloud(&data.join("meshes/cgal/cow.off")).unwrap().colors().is_none());
 }
 
 #[test]
@@ -249,11 +213,7 @@ fn every_mesh_loads_and_samples_within_its_bounds() {
     for &(rel, vertices, triangles) in MESHES {
         let path = data.join(rel);
         let mesh: TriangleMesh = read_mesh(&path).unwrap_or_else(|e| panic!("{rel}: {e}"));
-        println!(
-            "{rel:<48} {:>8} {:>9}",
-            mesh.vertices().len(),
-            mesh.triangles().len()
-        );
+        println!("{rel:<48} {:>8} {:>9}", mesh.vertices().len(), mesh.triangles().len());
         assert_eq!(mesh.vertices().len(), vertices, "{rel}");
         assert_eq!(mesh.triangles().len(), triangles, "{rel}");
         assert_eq!(read_cloud(&path).unwrap().len(), vertices, "{rel}");
@@ -292,10 +252,7 @@ fn pose_files_load() {
     let Some(data) = shared_data() else { return };
     let poses = read_named_poses(&data.join("bunny/scans/poses_world_from_scan.txt")).unwrap();
     let names: Vec<&str> = poses.iter().map(|(n, _)| n.as_str()).collect();
-    assert_eq!(
-        names,
-        ["bun000.ply", "bun045.ply", "bun090.ply", "bun180.ply"]
-    );
+    assert_eq!(names, ["bun000.ply", "bun045.ply", "bun090.ply", "bun180.ply"]);
     // bun045's registered pose turns it by 34.3° from bun000 (the nominal 45° of the scan
     // name is the turntable setting; `acos((tr R − 1) / 2)` of the file's matrix).
     let deg = rotation_error_deg(&poses[1].1, &poses[0].1);
@@ -304,10 +261,9 @@ fn pose_files_load() {
     assert_eq!(list.len(), 2);
     assert_eq!(list[1].0, "car_cloud401.csv");
     assert!((list[1].1.translation.vector.x - 0.0614127).abs() < 1e-9);
-    for rel in [
-        "3dmatch/moved-pair/T_moved0_from_bin1.txt",
-        "3dmatch/voxelized-pair/T_ref_from_src.txt",
-    ] {
+    for rel in
+        ["3dmatch/moved-pair/T_moved0_from_bin1.txt", "3dmatch/voxelized-pair/T_ref_from_src.txt"]
+    {
         read_transform(&data.join(rel)).unwrap_or_else(|e| panic!("{rel}: {e}"));
     }
     let icp = data.join("lidar/libpointmatcher/icp_data");

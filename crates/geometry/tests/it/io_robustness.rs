@@ -21,18 +21,10 @@ fn ply_binary(big_endian: bool) -> Vec<u8> {
     )
     .into_bytes();
     let f = |v: f32| {
-        if big_endian {
-            v.to_be_bytes()
-        } else {
-            v.to_le_bytes()
-        }
+        if big_endian { v.to_be_bytes() } else { v.to_le_bytes() }
     };
     let i = |v: i32| {
-        if big_endian {
-            v.to_be_bytes()
-        } else {
-            v.to_le_bytes()
-        }
+        if big_endian { v.to_be_bytes() } else { v.to_le_bytes() }
     };
     for k in 0..3 {
         b.extend_from_slice(&f(k as f32));
