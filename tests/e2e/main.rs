@@ -1,5 +1,10 @@
 //! End-to-end registration of the real pairs with ground truth in ../shared/data, and of the
 //! synthetic demo pair, with the classical pipeline (FPFH + RANSAC + ICP).
+#![allow(
+    clippy::unwrap_used,
+    clippy::print_stdout,
+    reason = "tests: a panic is a failure, and the printed errors explain it"
+)]
 
 mod real_pairs;
 mod synthetic;

@@ -1,5 +1,6 @@
 //! The CLI contract of `cargo xtask register`: one JSON object with `--json`, exit status 0 /
 //! 1 / 2, errors naming the file.
+#![allow(clippy::unwrap_used, reason = "tests: a panic is a failure")]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -88,26 +89,24 @@ fn register_without_voxel_chooses_one_and_says_so() {
 }
 
 #[test]
-fn no_consensus_exits_with_one_and_still_prints_json() {
-    // The target is the source scaled three times: no rigid motion explains any sample, so
-    // every hypothesis fails the edge-length check.
+fn no_accepted_transform_exits_with_one_and_still_prints_json() {
+    // No estimate of this pair has a million inliers: the transform is rejected.
     let dir = scratch("invalid");
-    let (src, _, _) = write_pair(&dir);
-    let cloud = msreg_geometry::io::read_cloud(&src).unwrap();
-    let scaled = PointCloud::new(cloud.positions().iter().map(|p| p * 3.0).collect());
-    let tgt = dir.join("scaled.ply");
-    write_ply(&tgt, &scaled).unwrap();
+    let (src, tgt, _) = write_pair(&dir);
     let o = xtask(&[
         "register".as_ref(),
         src.as_os_str(),
         tgt.as_os_str(),
         "--voxel".as_ref(),
         "0.025".as_ref(),
+        "--min-inliers".as_ref(),
+        "1000000".as_ref(),
         "--json".as_ref(),
     ]);
     assert_eq!(o.status.code(), Some(1), "stderr: {}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["ok"], false);
+    assert!(v["n_inliers"].as_u64().unwrap() > 0);
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -214,7 +214,7 @@ fn run_peer(
         "the Open3D peer failed: {}",
         String::from_utf8_lossy(&output.stderr)
     );
-    Ok(serde_json::from_slice(&output.stdout).context("parsing the peer's JSON")?)
+    serde_json::from_slice(&output.stdout).context("parsing the peer's JSON")
 }
 
 fn uptime() -> String {

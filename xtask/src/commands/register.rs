@@ -43,6 +43,10 @@ pub(crate) struct RegisterArgs {
     /// Seed of every random choice.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Accept a transform only with at least this many estimator inliers (exit status 1
+    /// otherwise).
+    #[arg(long, default_value_t = 3)]
+    min_inliers: usize,
     /// Match at most this many random points per cloud.
     #[arg(long)]
     max_points: Option<usize>,
@@ -105,6 +109,7 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
     let mut config = PipelineConfig::for_base_voxel(base_voxel_m, args.seed);
     config.refine = args.refine == Refine::Icp;
     config.max_match_points = args.max_points;
+    config.min_inliers = args.min_inliers;
     config.normals_towards = match args.normals_towards {
         Towards::Origin => NormalsTowards::Origin,
         Towards::Centroid => NormalsTowards::Centroid,
@@ -135,10 +140,8 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
     });
     if args.json {
         let mut report = report;
-        if eval.is_none() {
-            if let Some(map) = report.as_object_mut() {
-                map.remove("eval");
-            }
+        if let (None, Some(map)) = (eval, report.as_object_mut()) {
+            map.remove("eval");
         }
         println!("{report}");
     } else {

@@ -34,6 +34,9 @@ pub struct PipelineConfig {
     pub ransac_max_iterations: usize,
     /// RANSAC early-exit confidence.
     pub ransac_confidence: f64,
+    /// Fewest estimator inliers for a transform to count as found; below it the outcome is
+    /// invalid even if the estimator accepted it.
+    pub min_inliers: usize,
     /// Random points per cloud given to the matcher (the paper's protocol uses 5000).
     pub max_match_points: Option<usize>,
     /// Whether to run ICP after RANSAC.
@@ -56,6 +59,7 @@ impl PipelineConfig {
             ransac_distance_voxels: 1.5,
             ransac_max_iterations: 100_000,
             ransac_confidence: 0.999,
+            min_inliers: 3,
             max_match_points: None,
             refine: true,
             icp_distance_voxels: 2.0,

@@ -58,7 +58,8 @@ pub struct Prepared {
 pub struct Outcome {
     /// The final transform (refined when refinement ran).
     pub t_tgt_from_src: Isometry3<f64>,
-    /// Whether the estimator found a valid transform.
+    /// Whether the estimator found a valid transform with at least
+    /// [`PipelineConfig::min_inliers`] inliers.
     pub valid: bool,
     /// The putative correspondences, as points of the coarse clouds.
     pub matches: MatchedPoints,
@@ -230,10 +231,11 @@ where
         let clock = Instant::now();
         let estimate = self.estimator.estimate(&matches)?;
         timings.estimate = clock.elapsed().as_secs_f64();
-        tracing::info!(inliers = estimate.inliers.len(), valid = estimate.valid, "estimated");
+        let valid = estimate.valid && estimate.inliers.len() >= config.min_inliers;
+        tracing::info!(inliers = estimate.inliers.len(), valid, "estimated");
 
         let clock = Instant::now();
-        let refinement = match (&self.refiner, estimate.valid) {
+        let refinement = match (&self.refiner, valid) {
             (Some(refiner), true) => {
                 Some(refiner.refine(&src_p.fine, &tgt_p.fine, &estimate.t_tgt_from_src)?)
             }
@@ -242,14 +244,7 @@ where
         timings.refine = clock.elapsed().as_secs_f64();
         let t_tgt_from_src =
             refinement.as_ref().map_or(estimate.t_tgt_from_src, |r| r.t_tgt_from_src);
-        Ok(Outcome {
-            t_tgt_from_src,
-            valid: estimate.valid,
-            matches,
-            estimate,
-            refinement,
-            timings,
-        })
+        Ok(Outcome { t_tgt_from_src, valid, matches, estimate, refinement, timings })
     }
 }
 
