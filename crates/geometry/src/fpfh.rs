@@ -2,7 +2,7 @@
 //! Open3D's `compute_fpfh_feature` so that results compare one to one.
 //!
 //! For every point the simplified histogram (SPFH) bins the three Darboux-frame angles
-//! (α, φ, θ, 11 bins each) of the pairs it forms with its neighbours; the FPFH adds to it the
+//! (α, θ, φ in that block order, 11 bins each) of the pairs it forms with its neighbours; the FPFH adds to it the
 //! neighbours' SPFHs weighted by `1 / d²` (squared distance, as Open3D does), each 11-bin block
 //! normalised to sum 100.
 
@@ -117,7 +117,7 @@ fn spfh_of(
     let increment = 100.0 / others as f32;
     for &(k, _) in neighbors.iter().filter(|(k, _)| *k as usize != i) {
         let k = k as usize;
-        let Some([alpha, phi, theta]) =
+        let Some([alpha, theta, phi]) =
             pair_features(&positions[i], &normals[i], &positions[k], &normals[k])
         else {
             // Coincident or degenerate pairs contribute to bin 0 in Open3D (features are 0).
@@ -127,8 +127,8 @@ fn spfh_of(
             continue;
         };
         h[bin(alpha, -std::f32::consts::PI, std::f32::consts::PI)] += increment;
-        h[BINS + bin(phi, -1.0, 1.0)] += increment;
-        h[2 * BINS + bin(theta, -1.0, 1.0)] += increment;
+        h[BINS + bin(theta, -1.0, 1.0)] += increment;
+        h[2 * BINS + bin(phi, -1.0, 1.0)] += increment;
     }
     h
 }
@@ -138,9 +138,10 @@ fn bin(value: f32, lo: f32, hi: f32) -> usize {
     (b.max(0.0) as usize).min(BINS - 1)
 }
 
-/// The Darboux-frame features `(α, φ, θ)` of a point pair, with Open3D's choice of which
-/// point is the source (the one whose normal is closer to the connecting line); `None` for
-/// coincident points or a normal parallel to the connecting line.
+/// The Darboux-frame features of a point pair in Open3D's block order: `α` (the angle of the
+/// target normal in the frame, `atan2(w·n_t, u·n_t)`), `θ = v·n_t`, and `φ = u·d/‖d‖`, with
+/// Open3D's choice of which point is the source (the one whose normal is closer to the
+/// connecting line); `None` for coincident points or a normal parallel to the connecting line.
 fn pair_features(
     p1: &Point3<f32>,
     n1: &Vector3<f32>,
@@ -169,7 +170,7 @@ fn pair_features(
     let w = ns.cross(&v);
     let theta = v.dot(nt);
     let alpha = w.dot(nt).atan2(ns.dot(nt));
-    Some([alpha, phi, theta])
+    Some([alpha, theta, phi])
 }
 
 /// FPFH as a [`DescriptorExtractor`]: estimates nothing itself, so the cloud must already carry
@@ -289,6 +290,25 @@ mod tests {
         let sphere = 12 * 50 + 7;
         assert!(dist(d.row(plane_a), d.row(plane_b)) < 1.0);
         assert!(dist(d.row(plane_a), d.row(sphere)) > 20.0);
+    }
+
+    #[test]
+    fn hand_computed_pair_lands_in_open3ds_bins() {
+        // p1 = 0 with n1 = z, p2 = x with n2 = (x + z)/√2. Open3D swaps source and target
+        // (n2 is closer to the connecting line), giving α = π/4 → bin 6, θ = v·n_t = 0 →
+        // bin 5 of block 2 (index 16), φ = −1/√2 → bin 1 of block 3 (index 23). Each point's
+        // SPFH holds that one pair, so every FPFH is 100 (own) + 100 (neighbour) per block.
+        let n2 = Vector3::new(1.0f32, 0.0, 1.0).normalize();
+        let c = PointCloud::new(vec![Point3::origin(), Point3::new(1.0, 0.0, 0.0)])
+            .with_normals(vec![Vector3::z(), n2])
+            .unwrap();
+        let d = compute_fpfh(&c, &FpfhConfig { radius_m: 2.0, max_neighbors: 10 }).unwrap();
+        for i in 0..2 {
+            for (j, v) in d.row(i).iter().enumerate() {
+                let expected = if [6, 16, 23].contains(&j) { 200.0 } else { 0.0 };
+                assert!((v - expected).abs() < 1e-3, "point {i} bin {j}: {v}");
+            }
+        }
     }
 
     #[test]

@@ -92,10 +92,13 @@ fn classical(args: &ClassicalArgs) -> anyhow::Result<ExitCode> {
         "icp_rre_deg": runs.iter().map(|r| r.icp_rre_deg).collect::<Vec<_>>(),
         "icp_rte_m": runs.iter().map(|r| r.icp_rte_m).collect::<Vec<_>>(),
     });
-    let peer = if args.no_peer {
-        serde_json::Value::Null
+    let (peer, fpfh_agreement) = if args.no_peer {
+        (serde_json::Value::Null, serde_json::Value::Null)
     } else {
-        run_peer(&root, &src_path, &tgt_path, &gt, args)?
+        (
+            run_peer(&root, &src_path, &tgt_path, &gt, args)?,
+            fpfh_agreement(&root, &src, args.voxel)?,
+        )
     };
     let ratio =
         |peer_key: &str, our_key: &str| match (peer[peer_key].as_f64(), ours[our_key].as_f64()) {
@@ -108,6 +111,7 @@ fn classical(args: &ClassicalArgs) -> anyhow::Result<ExitCode> {
         "uptime": uptime(),
         "ours": ours,
         "peer": peer,
+        "fpfh_agreement_with_peer": fpfh_agreement,
         "speedup_vs_peer": {
             "preprocess": ratio("preprocess_s", "preprocess_s"),
             "ransac_incl_matching": ratio("ransac_s", "match_plus_ransac_s"),
@@ -215,6 +219,47 @@ fn run_peer(
         String::from_utf8_lossy(&output.stderr)
     );
     serde_json::from_slice(&output.stdout).context("parsing the peer's JSON")
+}
+
+/// Our FPFH on our downsampled source against Open3D's FPFH on the very same points and
+/// normals.
+fn fpfh_agreement(
+    root: &Path,
+    src: &PointCloud,
+    voxel_m: f32,
+) -> anyhow::Result<serde_json::Value> {
+    let down = downsample_with_normals(src, voxel_m, 2.0 * voxel_m, NormalsTowards::Origin)?;
+    let config = FpfhConfig::for_voxel(voxel_m);
+    let ours = compute_fpfh(&down, &config)?;
+    let cloud_file = root.join("target/bench_fpfh_cloud.ply");
+    let ours_file = root.join("target/bench_fpfh_ours.txt");
+    msreg_geometry::io::write_ply(&cloud_file, &down)?;
+    let text: String = (0..ours.len())
+        .map(|i| ours.row(i).iter().map(|v| format!("{v:.6}")).collect::<Vec<_>>().join(" ") + "\n")
+        .collect();
+    std::fs::write(&ours_file, text).with_context(|| format!("writing {}", ours_file.display()))?;
+    let output = Command::new("python3")
+        .arg(root.join("bench/peers/open3d_fpfh_agreement.py"))
+        .args([
+            "--cloud".as_ref(),
+            cloud_file.as_os_str(),
+            "--ours".as_ref(),
+            ours_file.as_os_str(),
+        ])
+        .args([
+            "--radius",
+            &config.radius_m.to_string(),
+            "--max-nn",
+            &config.max_neighbors.to_string(),
+        ])
+        .output()
+        .context("running python3 bench/peers/open3d_fpfh_agreement.py")?;
+    anyhow::ensure!(
+        output.status.success(),
+        "the FPFH agreement check failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).context("parsing the agreement JSON")
 }
 
 fn uptime() -> String {
