@@ -6,5 +6,6 @@
     reason = "tests: a panic is a failure, and the printed errors explain it"
 )]
 
+mod golden;
 mod real_pairs;
 mod synthetic;

@@ -4,4 +4,5 @@
 //! pipeline ([`pipeline`]) and exposes it as the user's CLI (`cargo xtask <command>`, in
 //! `main.rs`). Only this crate uses `anyhow`.
 
+pub mod fixtures;
 pub mod pipeline;

@@ -27,6 +27,8 @@ enum Command {
     Demo(commands::demo::DemoArgs),
     /// Benchmarks against peer implementations, side by side in one run.
     Bench(commands::bench::BenchArgs),
+    /// Regenerate the synthetic fixtures under fixtures/ (the golden tests check them).
+    Fixtures,
 }
 
 fn main() -> ExitCode {
@@ -37,6 +39,7 @@ fn main() -> ExitCode {
         Command::Register(args) => commands::register::run(&args),
         Command::Demo(args) => commands::demo::run(&args),
         Command::Bench(args) => commands::bench::run(&args),
+        Command::Fixtures => commands::fixtures::run(),
     };
     match result {
         Ok(code) => code,

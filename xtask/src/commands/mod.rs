@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 pub(crate) mod bench;
 pub(crate) mod demo;
+pub(crate) mod fixtures;
 pub(crate) mod register;
 
 /// The repository root: xtask lives one level below it.

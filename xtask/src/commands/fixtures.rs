@@ -1,0 +1,36 @@
+//! `cargo xtask fixtures`: regenerate the small synthetic fixtures committed under
+//! `fixtures/`, with the project's own code (the golden tests check they are up to date).
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use anyhow::Context as _;
+use msreg_geometry::io::write_ply;
+use msreg_geometry::transform::matrix_rows;
+
+/// Writes `fixtures/synthetic-pair/{src.ply, tgt.ply, T_tgt_from_src.txt}`.
+pub(crate) fn run() -> anyhow::Result<ExitCode> {
+    let dir = super::project_root().join("fixtures/synthetic-pair");
+    write_synthetic_pair(&dir)?;
+    println!("wrote {}/{{src.ply, tgt.ply, T_tgt_from_src.txt}}", dir.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The demo scan pair of seed [`xtask::fixtures::SYNTHETIC_PAIR_SEED`], voxelised at [`xtask::fixtures::SYNTHETIC_PAIR_VOXEL_M`].
+fn write_synthetic_pair(dir: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let pair = xtask::fixtures::synthetic_pair()?;
+    write_ply(&dir.join("src.ply"), &pair.src)?;
+    write_ply(&dir.join("tgt.ply"), &pair.tgt)?;
+    let text: String = std::iter::once(
+        "# T_tgt_from_src of the synthetic pair (cargo xtask fixtures)\n".to_string(),
+    )
+    .chain(
+        matrix_rows(&pair.t_tgt_from_src)
+            .iter()
+            .map(|r| r.iter().map(|v| format!("{v:.17e}")).collect::<Vec<_>>().join(" ") + "\n"),
+    )
+    .collect();
+    let path = dir.join("T_tgt_from_src.txt");
+    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+}
