@@ -1,5 +1,6 @@
-//! Golden registration tests on the committed synthetic fixture (`fixtures/synthetic-pair`,
-//! made by `cargo xtask fixtures`): forward, inverse, and ICP from perturbed initial guesses.
+//! Golden tests on the committed synthetic fixtures (`fixtures/`, made by `cargo xtask
+//! fixtures`): registration forward, inverse and by ICP from perturbed initial guesses, and
+//! the rendered picture.
 
 use std::path::PathBuf;
 
@@ -8,7 +9,7 @@ use msreg_geometry::ports::Refiner as _;
 use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
 use msreg_robust::{Icp, IcpConfig};
 use nalgebra::{Isometry3, Vector3};
-use xtask::fixtures::{SYNTHETIC_PAIR_VOXEL_M, synthetic_pair};
+use xtask::fixtures::{SYNTHETIC_PAIR_VOXEL_M, synthetic_pair, synthetic_render};
 use xtask::pipeline::{NormalsTowards, PipelineConfig, classical, downsample_with_normals};
 
 fn fixture(name: &str) -> PathBuf {
@@ -23,6 +24,29 @@ fn committed_fixture_is_what_the_generator_makes() {
     let t = read_transform(&fixture("T_tgt_from_src.txt")).unwrap();
     assert!(rotation_error_deg(&t, &pair.t_tgt_from_src) < 1e-9);
     assert!(translation_error_m(&t, &pair.t_tgt_from_src) < 1e-12);
+}
+
+/// The golden picture must match within antialiasing-free rounding noise: a broken camera,
+/// projection, depth shading or colour mapping moves far more than 0.5 % of the pixels.
+#[test]
+fn render_matches_the_golden_image() {
+    let golden = image::open(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../fixtures/render/synthetic-pair.png"),
+    )
+    .unwrap()
+    .to_rgb8();
+    let got = synthetic_render().unwrap();
+    assert_eq!(got.dimensions(), golden.dimensions());
+    let differing = got
+        .pixels()
+        .zip(golden.pixels())
+        .filter(|(a, b)| a.0.iter().zip(b.0).any(|(x, y)| x.abs_diff(y) > 8))
+        .count();
+    let total = (got.width() * got.height()) as usize;
+    assert!(
+        differing * 200 < total,
+        "{differing} of {total} pixels differ (run `cargo xtask fixtures`)"
+    );
 }
 
 #[test]

@@ -1,8 +1,11 @@
 //! The synthetic fixtures committed under `fixtures/`, defined once so that the generator
 //! (`cargo xtask fixtures`) and the golden tests agree.
 
+use image::RgbImage;
+use msreg_bench::render::{RegistrationView, RenderConfig, render_registration};
 use msreg_geometry::synthetic::{ScanPair, demo_pair};
 use msreg_geometry::voxel::{VoxelMode, voxelize};
+use nalgebra::{Isometry3, Vector3};
 
 /// Seed of `fixtures/synthetic-pair`.
 pub const SYNTHETIC_PAIR_SEED: u64 = 11;
@@ -22,4 +25,28 @@ pub fn synthetic_pair() -> anyhow::Result<ScanPair> {
         tgt: thin(&pair.tgt)?,
         t_tgt_from_src: pair.t_tgt_from_src,
     })
+}
+
+/// The golden picture `fixtures/render/synthetic-pair.png`: [`synthetic_pair`] drawn in
+/// 200 × 150 panels with an "estimate" 5° and 10 cm off the truth, so that every panel differs.
+///
+/// # Errors
+/// Only if the fixture pair cannot be made or drawn (a bug).
+pub fn synthetic_render() -> anyhow::Result<RgbImage> {
+    let pair = synthetic_pair()?;
+    let nudge = Isometry3::new(Vector3::new(0.1, 0.0, 0.0), Vector3::z() * 5f64.to_radians());
+    let view = RegistrationView {
+        src: &pair.src,
+        tgt: &pair.tgt,
+        t_tgt_from_src_estimate: nudge * pair.t_tgt_from_src,
+        t_tgt_from_src_truth: Some(pair.t_tgt_from_src),
+        caption: vec!["golden test".into()],
+    };
+    let config = RenderConfig {
+        panel_width_px: 200,
+        panel_height_px: 150,
+        point_radius_px: 0,
+        text_scale: 1,
+    };
+    Ok(render_registration(&view, &config)?)
 }

@@ -24,6 +24,9 @@ pub enum Error {
         /// What is wrong.
         message: String,
     },
+    /// A picture cannot be drawn (empty clouds, empty layout).
+    #[error("render: {0}")]
+    Render(String),
     /// A geometric value is invalid (e.g. a matrix that is not a rigid transform).
     #[error(transparent)]
     Geometry(#[from] msreg_geometry::Error),

@@ -1,7 +1,7 @@
 //! # msreg-bench
 //!
 //! Dataset loaders and evaluation metrics of the registration benchmarks. Today: the 3DMatch
-//! `gt.log` trajectory format ([`gt_log`]). To come: the 3DMatch / 3DLoMatch, ETH and TUM
+//! `gt.log` trajectory format ([`gt_log`]) and pictures of registrations ([`render`]). To come: the 3DMatch / 3DLoMatch, ETH and TUM
 //! pair sources and the metrics (feature match recall, scaled registration error, RRE / RTE,
 //! registration recall) with their reports.
 //!
@@ -14,5 +14,6 @@
 
 pub mod error;
 pub mod gt_log;
+pub mod render;
 
 pub use error::{Error, Result};

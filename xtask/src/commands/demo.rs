@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::Context as _;
 use clap::Args;
+use msreg_bench::render::{RegistrationView, RenderConfig, render_registration, save_png};
 use msreg_geometry::PointCloud;
 use msreg_geometry::io::{read_cloud, read_transform, write_ply};
 use msreg_geometry::synthetic::demo_pair;
@@ -103,6 +104,23 @@ fn register_and_report(
     for (file, cloud) in &files {
         write_ply(&out_dir.join(file), cloud)?;
     }
-    println!("  wrote {}/{name}_{{src,tgt,src_aligned}}.ply", out_dir.display());
+    let view = RegistrationView {
+        src,
+        tgt,
+        t_tgt_from_src_estimate: outcome.t_tgt_from_src,
+        t_tgt_from_src_truth: Some(*t_gt),
+        caption: vec![format!(
+            "{name}: fpfh + ransac + icp, {} matches, {} inliers",
+            outcome.matches.len(),
+            outcome.estimate.inliers.len()
+        )],
+    };
+    let png = out_dir.join(format!("{name}.png"));
+    save_png(&render_registration(&view, &RenderConfig::standard())?, &png)?;
+    println!(
+        "  wrote {}/{name}_{{src,tgt,src_aligned}}.ply and {}",
+        out_dir.display(),
+        png.display()
+    );
     Ok(ok)
 }

@@ -8,11 +8,17 @@ use anyhow::Context as _;
 use msreg_geometry::io::write_ply;
 use msreg_geometry::transform::matrix_rows;
 
-/// Writes `fixtures/synthetic-pair/{src.ply, tgt.ply, T_tgt_from_src.txt}`.
+/// Writes `fixtures/synthetic-pair/{src.ply, tgt.ply, T_tgt_from_src.txt}` and
+/// `fixtures/render/synthetic-pair.png`.
 pub(crate) fn run() -> anyhow::Result<ExitCode> {
     let dir = super::project_root().join("fixtures/synthetic-pair");
     write_synthetic_pair(&dir)?;
     println!("wrote {}/{{src.ply, tgt.ply, T_tgt_from_src.txt}}", dir.display());
+    let png = super::project_root().join("fixtures/render/synthetic-pair.png");
+    let parent = png.parent().unwrap_or(&dir);
+    std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+    msreg_bench::render::save_png(&xtask::fixtures::synthetic_render()?, &png)?;
+    println!("wrote {}", png.display());
     Ok(ExitCode::SUCCESS)
 }
 

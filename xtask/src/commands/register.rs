@@ -5,6 +5,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::{Args, ValueEnum};
+use msreg_bench::render::{RegistrationView, RenderConfig, render_registration, save_png};
 use msreg_geometry::io::{read_cloud, read_transform, write_ply};
 use msreg_geometry::transform::matrix_rows;
 use serde_json::json;
@@ -40,6 +41,10 @@ pub(crate) struct RegisterArgs {
     /// Write the source cloud, moved by the estimate, to this PLY file.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Write a picture of the registration (as given, estimate, and with --gt the ground
+    /// truth) to this PNG file.
+    #[arg(long)]
+    render: Option<PathBuf>,
     /// Seed of every random choice.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -123,6 +128,22 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
         write_ply(out, &src.transformed(&outcome.t_tgt_from_src))?;
     }
     let eval = gt.map(|gt| evaluate(&outcome, &gt, config.inlier_distance_m()));
+    if let Some(png) = &args.render {
+        let caption = vec![format!(
+            "fpfh + ransac{}: {} matches, {} inliers",
+            if config.refine { " + icp" } else { "" },
+            outcome.matches.len(),
+            outcome.estimate.inliers.len()
+        )];
+        let view = RegistrationView {
+            src: &src,
+            tgt: &tgt,
+            t_tgt_from_src_estimate: outcome.t_tgt_from_src,
+            t_tgt_from_src_truth: gt,
+            caption,
+        };
+        save_png(&render_registration(&view, &RenderConfig::standard())?, png)?;
+    }
     let report = json!({
         "ok": outcome.valid,
         "T_tgt_from_src": matrix_rows(&outcome.t_tgt_from_src),
