@@ -1,6 +1,12 @@
 //! # msreg-udge
 //!
-//! Will hold the UDGE transforms (crops, periodic sampling, augmentation) and the training
-//! pair sources behind `msreg_geometry::ports::PairSource`: pairs generated from unlabelled
-//! scans, synthetic pre-training shapes, and supervised pairs with poses. Nothing is
-//! implemented yet.
+//! UDGE (Unsupervised Data GEneration): training pairs with exactly known correspondences,
+//! made from single scans.
+#![allow(missing_docs)]
+
+pub mod error;
+pub mod param;
+pub mod tracked;
+pub mod transforms;
+
+pub use error::{Error, Result};
