@@ -5,7 +5,9 @@
 #![allow(missing_docs)]
 
 pub mod error;
+pub mod pair;
 pub mod param;
+pub mod presets;
 pub mod tracked;
 pub mod transforms;
 
