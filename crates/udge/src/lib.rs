@@ -5,9 +5,12 @@
 #![allow(missing_docs)]
 
 pub mod error;
+pub mod loader;
 pub mod pair;
 pub mod param;
 pub mod presets;
+pub mod preview;
+pub mod sources;
 pub mod tracked;
 pub mod transforms;
 
