@@ -68,7 +68,7 @@ impl Scalar {
     pub fn validate(&self, field: &str, range: ValidRange) -> Result<()> {
         let (a, b) = self.bounds();
         if let Self::Uniform { min, max } = *self
-            && !(min <= max)
+            && (min > max || min.is_nan() || max.is_nan())
         {
             return Err(invalid(field, format!("{min}..{max}"), "min must not exceed max"));
         }
