@@ -242,16 +242,16 @@ mod tests {
 
     #[test]
     fn prefetches_while_the_consumer_works() {
-        let source = Arc::new(Counting { delay_ms: 20, ..Counting::default() });
+        let source = Arc::new(Counting { delay_ms: 60, ..Counting::default() });
         let mut loader =
             PrefetchLoader::new(source, LoaderConfig { epochs: 1, batch_size: 1, ..config(1) })
                 .unwrap();
         assert!(loader.next().is_some());
         // "Train" for longer than a pair takes: the next batch must then be ready at once.
-        std::thread::sleep(Duration::from_millis(100));
+        std::thread::sleep(Duration::from_millis(300));
         let t = Instant::now();
         assert!(loader.next().is_some());
-        assert!(t.elapsed() < Duration::from_millis(15), "{:?}", t.elapsed());
+        assert!(t.elapsed() < Duration::from_millis(40), "{:?}", t.elapsed());
     }
 
     #[test]

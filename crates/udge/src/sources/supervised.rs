@@ -12,6 +12,7 @@ use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuatern
 use rand::seq::SliceRandom as _;
 use serde::Deserialize;
 
+use super::cache::BaseCache;
 use super::{check_index, pair_rng};
 use crate::error::{Error, Result, invalid};
 use crate::param::{ValidRange, check};
@@ -79,6 +80,20 @@ impl SupervisedConfig {
     }
 }
 
+/// Prepared fragment pairs kept in memory (two pre-gridded fragments and their positives
+/// each: about 1 MB for 3DMatch).
+const CACHED_PAIRS: usize = 8;
+
+/// A pair's fragments after the pre-grid, with their positives and overlap: what does not
+/// depend on the seed.
+#[derive(Debug)]
+struct Prepared {
+    src: TrackedCloud,
+    tgt: TrackedCloud,
+    positives: Vec<Correspondence>,
+    overlap: f64,
+}
+
 /// One listed pair.
 #[derive(Debug, Clone, PartialEq)]
 struct Item {
@@ -113,6 +128,7 @@ pub struct SupervisedPairs {
     config: SupervisedConfig,
     pre_grid: Option<GridSampling>,
     augment: Compose,
+    cache: BaseCache<Prepared>,
 }
 
 impl SupervisedPairs {
@@ -164,7 +180,7 @@ impl SupervisedPairs {
                 what: "no gt.log pair with both fragments present".into(),
             });
         }
-        Ok(Self { items, config, pre_grid, augment })
+        Ok(Self { items, config, pre_grid, augment, cache: BaseCache::new(CACHED_PAIRS) })
     }
 
     /// Pair `index` under `seed`, with its maps.
@@ -175,31 +191,17 @@ impl SupervisedPairs {
     pub fn sample(&self, index: usize, seed: u64) -> Result<SupervisedSample> {
         check_index(index, self.items.len())?;
         let item = &self.items[index];
-        let mut rng = pair_rng(seed, index);
-        let load = |k: usize, rng: &mut rand_chacha::ChaCha8Rng| -> Result<TrackedCloud> {
-            let cloud = TrackedCloud::new(read_cloud(&fragment_path(&item.scene, k))?)?;
-            let gridded = match &self.pre_grid {
-                Some(g) => g.apply(cloud, rng)?,
-                None => cloud,
-            };
-            TrackedCloud::new(gridded.into_parts().0)
-        };
-        let src = load(item.src, &mut rng)?;
-        let tgt = load(item.tgt, &mut rng)?;
-        let found = aligned_positives(
-            src.cloud(),
-            tgt.cloud(),
-            &item.t_tgt_from_src,
-            self.config.max_dist_overlap_m,
-        )?;
-        let overlap = found.len() as f64 / src.len() as f64;
-        if overlap <= self.config.min_overlap_ratio {
+        let prepared = self.cache.get_or_load(index, || self.prepare(item))?;
+        if prepared.overlap <= self.config.min_overlap_ratio {
             return Err(Error::InsufficientOverlap {
                 pair: format!("{} {}-{}", item.scene.display(), item.tgt, item.src),
-                overlap,
+                overlap: prepared.overlap,
                 min: self.config.min_overlap_ratio,
             });
         }
+        let mut rng = pair_rng(seed, index);
+        let (src, tgt, found, overlap) =
+            (prepared.src.clone(), prepared.tgt.clone(), &prepared.positives, prepared.overlap);
         let (n_src, n_tgt) = (src.len(), tgt.len());
         let s = self.augment.apply(src, &mut rng)?;
         let t = self.augment.apply(tgt, &mut rng)?;
@@ -231,6 +233,33 @@ impl SupervisedPairs {
             t_tgt_from_fragment: a_t,
             t_fragments: item.t_tgt_from_src,
         })
+    }
+
+    /// Reads and pre-grids both fragments and finds the positives under the ground truth.
+    fn prepare(&self, item: &Item) -> Result<Prepared> {
+        let load = |k: usize| -> Result<TrackedCloud> {
+            let cloud = TrackedCloud::new(read_cloud(&fragment_path(&item.scene, k))?)?;
+            let gridded = match &self.pre_grid {
+                // Independent of the pair seed, so that the cached fragments serve every
+                // seed (mean mode draws nothing).
+                Some(g) => {
+                    use rand::SeedableRng as _;
+                    g.apply(cloud, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0))?
+                }
+                None => cloud,
+            };
+            TrackedCloud::new(gridded.into_parts().0)
+        };
+        let src = load(item.src)?;
+        let tgt = load(item.tgt)?;
+        let positives = aligned_positives(
+            src.cloud(),
+            tgt.cloud(),
+            &item.t_tgt_from_src,
+            self.config.max_dist_overlap_m,
+        )?;
+        let overlap = positives.len() as f64 / src.len() as f64;
+        Ok(Prepared { src, tgt, positives, overlap })
     }
 
     /// The fragment pair `(target i, source j)` of pair `index`.

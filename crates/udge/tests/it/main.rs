@@ -11,6 +11,7 @@
 
 mod bad_input;
 mod check;
+mod presets;
 mod real_scans;
 mod sources;
 mod throughput;

@@ -24,6 +24,9 @@ fn supervised_pairs_match_under_the_ground_truth() {
     assert_eq!(pairs.len(), 1);
     assert_eq!(pairs.fragments(0), Some((0, 1)));
     let s = pairs.sample(0, 3).unwrap();
+    // The second call is served from the cache of prepared fragments: same pair.
+    assert_eq!(pairs.sample(0, 3).unwrap(), s);
+    assert_ne!(pairs.sample(0, 4).unwrap().pair.src, s.pair.src);
     assert!(s.overlap > 0.3, "overlap {}", s.overlap);
     assert!(!s.pair.positives.is_empty() && s.pair.positives.len() <= 30_000);
     // Anisotropic scale: no rigid relative pose.
