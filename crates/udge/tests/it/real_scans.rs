@@ -56,6 +56,19 @@ fn eth_scan_positives_are_exact() {
     let file = data.join("eth/gazebo_summer/eth_gazebo_summer_Hokuyo_10.ply");
     let src = source(vec![file], Preset::Eth, METRIC);
     check_source("eth", &src, &[1, 2]);
+    // The ETH crops drop a sphere of at least 0.4 m around the scan point nearest the
+    // sensor (the origin of the local frame): no generated point comes from there.
+    let base = src.base(0).unwrap();
+    let pts = base.cloud().positions();
+    let centre = pts.iter().min_by(|a, b| a.coords.norm().total_cmp(&b.coords.norm())).unwrap();
+    let near = pts.iter().filter(|p| (*p - centre).norm() <= 0.4).count();
+    assert!(near > 100, "the scan is not dense around its sensor ({near} points)");
+    for seed in [3, 4] {
+        let out = src.synthesize(0, seed).unwrap();
+        for ids in [&out.src.base_ids, &out.tgt.base_ids] {
+            assert!(ids.iter().all(|&id| (pts[id as usize] - centre).norm() > 0.4));
+        }
+    }
 }
 
 #[test]
