@@ -1,7 +1,7 @@
 use std::path::Path;
 
-use msreg_bench::gt_log::read_gt_log;
 use msreg_geometry::PointCloud;
+use msreg_geometry::io::gt_log::read_gt_log;
 use msreg_geometry::io::{read_cloud, read_named_poses, read_transform};
 use msreg_tests::shared_data;
 use nalgebra::Isometry3;

@@ -27,6 +27,9 @@ enum Command {
     Demo(commands::demo::DemoArgs),
     /// Benchmarks against peer implementations, side by side in one run.
     Bench(commands::bench::BenchArgs),
+    /// Write a few UDGE training pairs generated from a folder of scans as PLY files, the
+    /// positives coloured.
+    UdgePreview(commands::udge_preview::UdgePreviewArgs),
     /// Regenerate the synthetic fixtures under fixtures/ (the golden tests check them).
     Fixtures,
 }
@@ -40,6 +43,7 @@ fn main() -> ExitCode {
         Command::Demo(args) => commands::demo::run(&args),
         Command::Bench(args) => commands::bench::run(&args),
         Command::Fixtures => commands::fixtures::run(),
+        Command::UdgePreview(args) => commands::udge_preview::run(&args),
     };
     match result {
         Ok(code) => code,

@@ -1,6 +1,10 @@
 //! The CLI contract of `cargo xtask register`: one JSON object with `--json`, exit status 0 /
 //! 1 / 2, errors naming the file.
-#![allow(clippy::unwrap_used, reason = "tests: a panic is a failure")]
+#![allow(
+    clippy::unwrap_used,
+    clippy::print_stderr,
+    reason = "tests: a panic is a failure, and a skipped test says why"
+)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -136,4 +140,40 @@ fn bad_input_exits_with_two_and_names_the_file() {
     ]);
     assert_eq!(o.status.code(), Some(2), "negative voxel");
     std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn udge_preview_writes_pairs_with_coloured_positives() {
+    let eth = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/eth/gazebo_summer");
+    if !eth.is_dir() {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "{} is missing under CI",
+            eth.display()
+        );
+        eprintln!("udge_preview: skipped, {} not found", eth.display());
+        return;
+    }
+    let out = scratch("udge");
+    let o = xtask(&[
+        "udge-preview".as_ref(),
+        "--scans".as_ref(),
+        eth.as_os_str(),
+        "--preset".as_ref(),
+        "eth".as_ref(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--pairs".as_ref(),
+        "2".as_ref(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+    let files: Vec<&str> = std::str::from_utf8(&o.stdout).unwrap().lines().collect();
+    assert_eq!(files.len(), 4, "two pairs, two files each: {files:?}");
+    for f in files {
+        let cloud = msreg_geometry::io::read_cloud(Path::new(f)).unwrap();
+        let colors = cloud.colors().unwrap();
+        let grey = colors.iter().filter(|c| c[0] == c[1] && c[1] == c[2]).count();
+        assert!(grey < colors.len(), "{f}: some points are coloured as positives");
+    }
+    std::fs::remove_dir_all(out).unwrap();
 }

@@ -14,16 +14,6 @@ pub enum Error {
         /// The underlying error.
         source: std::io::Error,
     },
-    /// A benchmark file does not follow its format.
-    #[error("{path}:{line}: {message}")]
-    Parse {
-        /// The file (or the name given for in-memory text).
-        path: PathBuf,
-        /// 1-based line number.
-        line: usize,
-        /// What is wrong.
-        message: String,
-    },
     /// A picture cannot be drawn (empty clouds, empty layout).
     #[error("render: {0}")]
     Render(String),

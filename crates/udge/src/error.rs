@@ -12,9 +12,6 @@ pub enum Error {
     /// A geometric operation or a file reader failed.
     #[error(transparent)]
     Geometry(#[from] msreg_geometry::Error),
-    /// A benchmark file (`gt.log`) could not be read.
-    #[error(transparent)]
-    Bench(#[from] msreg_bench::Error),
     /// A file or folder could not be listed or read.
     #[error("{path}: {source}")]
     Io {

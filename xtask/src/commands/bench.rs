@@ -7,8 +7,8 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 use clap::{Args, Subcommand};
-use msreg_bench::gt_log::read_gt_log;
 use msreg_geometry::fpfh::{FpfhConfig, compute_fpfh};
+use msreg_geometry::io::gt_log::read_gt_log;
 use msreg_geometry::io::read_cloud;
 use msreg_geometry::matcher::{MatcherConfig, MutualMatcher};
 use msreg_geometry::ports::{FeatureMatcher as _, Refiner as _, RobustEstimator as _};

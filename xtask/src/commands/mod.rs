@@ -6,6 +6,7 @@ pub(crate) mod bench;
 pub(crate) mod demo;
 pub(crate) mod fixtures;
 pub(crate) mod register;
+pub(crate) mod udge_preview;
 
 /// The repository root: xtask lives one level below it.
 pub(crate) fn project_root() -> PathBuf {

@@ -15,6 +15,7 @@
 //! # Ok::<(), msreg_geometry::Error>(())
 //! ```
 
+pub mod gt_log;
 mod gzip;
 pub mod limits;
 mod mesh;

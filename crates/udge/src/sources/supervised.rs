@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use msreg_bench::gt_log::read_gt_log;
+use msreg_geometry::io::gt_log::read_gt_log;
 use msreg_geometry::io::read_cloud;
 use msreg_geometry::neighbors::KdTree3;
 use msreg_geometry::ports::{PairSource, TrainingPair};
@@ -136,7 +136,7 @@ impl SupervisedPairs {
     /// Records naming an absent fragment are skipped (and counted in a `tracing` message).
     ///
     /// # Errors
-    /// [`Error::Io`] / [`Error::Bench`] for unreadable folders or `gt.log` files,
+    /// [`Error::Io`] / [`Error::Geometry`] for unreadable folders or `gt.log` files,
     /// [`Error::NoData`] when no listed pair has both fragments, and
     /// [`Error::InvalidConfig`] for a bad configuration.
     pub fn open(root: &Path, config: SupervisedConfig) -> Result<Self> {

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use msreg_geometry::transform::isometry_from_matrix;
+use crate::transform::isometry_from_matrix;
 use nalgebra::{Isometry3, Matrix4};
 
 use crate::error::{Error, Result};
@@ -38,8 +38,10 @@ pub fn read_gt_log(path: &Path) -> Result<Vec<GtPair>> {
 /// [`Error::Parse`] for a header without three integers, a matrix row without four numbers,
 /// a truncated record, or a matrix that is not a rigid transform.
 pub fn parse_gt_log(text: &str, name: &str) -> Result<Vec<GtPair>> {
-    let parse_error =
-        |line: usize, message: String| Error::Parse { path: PathBuf::from(name), line, message };
+    let parse_error = |line: usize, message: String| Error::Parse {
+        path: PathBuf::from(name),
+        message: format!("line {line}: {message}"),
+    };
     let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
     let mut pairs = Vec::new();
     while let Some((line_no, header)) = lines.next() {

@@ -1,0 +1,61 @@
+//! `cargo xtask udge-preview --scans DIR --preset P --out DIR`: write a few UDGE pairs as PLY
+//! files (positives coloured) so a user can see what the network will train on.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, ValueEnum};
+use msreg_udge::presets::{Preset, UdgeConfig};
+use msreg_udge::preview::preview_pairs;
+use msreg_udge::sources::{Normalization, ScanOptions, SensorPosition, UnlabelledScans};
+
+/// Arguments of `udge-preview`.
+#[derive(Debug, Args)]
+pub(crate) struct UdgePreviewArgs {
+    /// Folder of unlabelled scans (any supported format, not recursive).
+    #[arg(long)]
+    scans: PathBuf,
+    /// Parameters of the pair generation.
+    #[arg(long, value_enum)]
+    preset: PresetArg,
+    /// Where to write `pair_NNN_{src,tgt}.ply`.
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of pairs.
+    #[arg(long, default_value_t = 4)]
+    pairs: usize,
+    /// Seed of the generation.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum PresetArg {
+    /// Indoor RGB-D fragments.
+    #[value(name = "3dmatch")]
+    ThreeDMatch,
+    /// Outdoor terrestrial laser scans (needs the sensor at each scan's origin).
+    Eth,
+    /// Indoor Kinect frames.
+    Tum,
+    /// Object shapes, normalised to the unit sphere.
+    Modelnet,
+}
+
+pub(crate) fn run(args: &UdgePreviewArgs) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(args.pairs > 0, "--pairs must be positive");
+    let (preset, normalization) = match args.preset {
+        PresetArg::ThreeDMatch => (Preset::ThreeDMatch, Normalization::None),
+        PresetArg::Eth => (Preset::Eth, Normalization::None),
+        PresetArg::Tum => (Preset::Tum, Normalization::None),
+        PresetArg::Modelnet => (Preset::ModelNet, Normalization::UnitSphere),
+    };
+    let options = ScanOptions { sensor: SensorPosition::Origin, normalization, cache_scans: 4 };
+    let source = UnlabelledScans::from_dir(&args.scans, UdgeConfig::preset(preset)?, options)?;
+    std::fs::create_dir_all(&args.out)?;
+    let files = preview_pairs(&source, args.pairs, args.seed, &args.out)?;
+    for f in &files {
+        println!("{}", f.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
