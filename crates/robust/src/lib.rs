@@ -9,7 +9,9 @@
 //! - [`Icp`]: point-to-point and point-to-plane ICP
 //!   ([`Refiner`](msreg_geometry::ports::Refiner)).
 //!
-//! TEASER++ and FGR are to come.
+//! - [`Teaser`]: TEASER (scale, max-clique, GNC-TLS rotation, adaptive-voting translation),
+//!   exposing each stage's inliers;
+//! - [`Fgr`]: Fast Global Registration as in the reference evaluation (Geman–McClure IRLS).
 //!
 //! ```
 //! use msreg_geometry::MatchedPoints;
@@ -48,13 +50,19 @@
 //! ```
 
 pub mod error;
+pub mod fgr;
 pub mod icp;
 pub mod kabsch;
 pub mod ransac;
+pub mod teaser;
 #[cfg(any(test, feature = "testkit"))]
 pub mod testkit;
 
 pub use error::{Error, Result};
+pub use fgr::{Fgr, FgrConfig, FgrOutcome};
 pub use icp::{Icp, IcpConfig, IcpMethod};
 pub use kabsch::{kabsch, kabsch_weighted};
 pub use ransac::{Ransac, RansacConfig, RansacOutcome};
+pub use teaser::{
+    MaxCliqueMode, RotationTimGraph, ScaleMode, StageTimings, Teaser, TeaserConfig, TeaserOutcome,
+};
