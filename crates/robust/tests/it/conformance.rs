@@ -1,0 +1,185 @@
+//! Generic conformance properties of a [`RobustEstimator`], one function per property, each
+//! taking a constructor `make(seed) -> E` so that seeded estimators get a seed per problem.
+//!
+//! Every problem is a seeded [`synthetic_matches`] cube (3 m side, uniformly random rotation,
+//! translation up to 1 m per axis; outliers are uniform points of the moved cube). A run
+//! *succeeds* when the estimate is valid with a rotation error below 2° and a translation
+//! error below 5 cm.
+
+use msreg_geometry::MatchedPoints;
+use msreg_geometry::ports::{Estimate, RobustEstimator};
+use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
+use msreg_robust::testkit::{SyntheticMatches, SyntheticMatchesConfig, synthetic_matches};
+use nalgebra::{Isometry3, Point3};
+
+/// Success thresholds of the outlier sweep.
+pub const SUCCESS_ROTATION_DEG: f64 = 2.0;
+/// Success thresholds of the outlier sweep.
+pub const SUCCESS_TRANSLATION_M: f64 = 0.05;
+
+/// Correspondences of the outlier sweep (99 % outliers leaves 10 inliers).
+pub const SWEEP_CORRESPONDENCES: usize = 1000;
+
+/// Seeds of every multi-seed property.
+pub const SEEDS: [u64; 3] = [1, 2, 3];
+
+/// Whether an outlier ratio is expected to be survived (every seed succeeds) or not (at
+/// least one seed fails: the documented limit of the method).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Expect {
+    /// Every seed succeeds.
+    Survives,
+    /// At least one seed fails.
+    Fails,
+}
+
+fn problem(n: usize, outlier_ratio: f64, noise_sigma_m: f64, seed: u64) -> SyntheticMatches {
+    synthetic_matches(&SyntheticMatchesConfig {
+        noise_sigma_m,
+        ..SyntheticMatchesConfig::cube(n, outlier_ratio, seed)
+    })
+    .unwrap()
+}
+
+fn errors(est: &Estimate, truth: &Isometry3<f64>) -> (f64, f64) {
+    (
+        rotation_error_deg(&est.t_tgt_from_src, truth),
+        translation_error_m(&est.t_tgt_from_src, truth),
+    )
+}
+
+fn run<E: RobustEstimator>(estimator: &E, matches: &MatchedPoints) -> Estimate {
+    estimator
+        .estimate(matches)
+        .unwrap_or_else(|e| panic!("{}: unexpected error {e}", estimator.name()))
+}
+
+fn check_stages(est: &Estimate, name: &str) {
+    assert!(!est.stages.is_empty(), "{name}: no stage");
+    assert_eq!(est.stages.last().map(|s| &s.inliers), Some(&est.inliers), "{name}");
+    assert!(est.inliers.windows(2).all(|w| w[0] < w[1]), "{name}: inliers not ascending");
+}
+
+/// No noise, no outliers: the motion is recovered to 1e-6° and 1e-6 m.
+pub fn exact_recovery<E: RobustEstimator>(make: impl Fn(u64) -> E) {
+    for seed in SEEDS {
+        let p = problem(200, 0.0, 0.0, seed);
+        let estimator = make(seed);
+        let est = run(&estimator, &p.matches);
+        let (rot, trans) = errors(&est, &p.t_tgt_from_src);
+        let name = estimator.name();
+        assert!(est.valid, "{name}, seed {seed}");
+        assert!(rot < 1e-6 && trans < 1e-6, "{name}, seed {seed}: {rot:e}°, {trans:e} m");
+        assert_eq!(est.inliers.len(), 200, "{name}, seed {seed}");
+        check_stages(&est, name);
+    }
+}
+
+/// σ = 1 cm on every target, no outliers: within 0.5° and 1 cm.
+pub fn noise_1cm<E: RobustEstimator>(make: impl Fn(u64) -> E) {
+    for seed in SEEDS {
+        let p = problem(200, 0.0, 0.01, seed);
+        let estimator = make(seed);
+        let est = run(&estimator, &p.matches);
+        let (rot, trans) = errors(&est, &p.t_tgt_from_src);
+        let name = estimator.name();
+        assert!(est.valid, "{name}, seed {seed}");
+        assert!(rot < 0.5 && trans < 0.01, "{name}, seed {seed}: {rot}°, {trans} m");
+        // With a 5 cm (or wider) inlier bound, at least 90 % of the noisy inliers are kept.
+        assert!(est.inliers.len() >= 180, "{name}, seed {seed}: {}", est.inliers.len());
+        check_stages(&est, name);
+    }
+}
+
+/// The outlier sweep ([`SWEEP_CORRESPONDENCES`] matches, σ = 1 cm): at each ratio every
+/// seed succeeds ([`Expect::Survives`]) or at least one fails ([`Expect::Fails`]). Runs every
+/// ratio before asserting, so one failure reports the whole row.
+pub fn outliers<E: RobustEstimator>(make: impl Fn(u64) -> E, table: &[(f64, Expect)]) {
+    let name = make(0).name().to_string();
+    let mut wrong = Vec::new();
+    for &(ratio, expect) in table {
+        let mut results = Vec::new();
+        for seed in SEEDS {
+            let p = problem(SWEEP_CORRESPONDENCES, ratio, 0.01, seed);
+            let estimator = make(seed);
+            let est = run(&estimator, &p.matches);
+            check_stages(&est, &name);
+            let (rot, trans) = errors(&est, &p.t_tgt_from_src);
+            results.push((rot, trans, est.valid));
+        }
+        let survived = results.iter().all(|&(rot, trans, valid)| {
+            valid && rot < SUCCESS_ROTATION_DEG && trans < SUCCESS_TRANSLATION_M
+        });
+        println!(
+            "{name} at {:.0} % outliers: {} (°, m, valid per seed: {results:.3?})",
+            ratio * 100.0,
+            if survived { "survives" } else { "fails" }
+        );
+        if survived != (expect == Expect::Survives) {
+            wrong.push((ratio, expect, results));
+        }
+    }
+    assert!(wrong.is_empty(), "{name}: the expected-survival table is wrong at {wrong:?}");
+}
+
+/// Swapping source and target gives the inverse transform (within 0.5° and 1 cm), on a
+/// problem with `outlier_ratio` outliers.
+pub fn swapped_is_inverse<E: RobustEstimator>(make: impl Fn(u64) -> E, outlier_ratio: f64) {
+    for seed in SEEDS {
+        let p = problem(500, outlier_ratio, 0.01, seed);
+        let estimator = make(seed);
+        let forward = run(&estimator, &p.matches);
+        let backward = run(&estimator, &p.matches.swapped());
+        let name = estimator.name();
+        assert!(forward.valid && backward.valid, "{name}, seed {seed}");
+        let inverse = backward.t_tgt_from_src.inverse();
+        let rot = rotation_error_deg(&forward.t_tgt_from_src, &inverse);
+        let trans = translation_error_m(&forward.t_tgt_from_src, &inverse);
+        assert!(rot < 0.5 && trans < 0.01, "{name}, seed {seed}: {rot}°, {trans} m");
+    }
+}
+
+/// Collinear points, coincident points, two and zero correspondences: an error or an
+/// invalid estimate, never a panic or a valid transform.
+pub fn degenerate_inputs<E: RobustEstimator>(make: impl Fn(u64) -> E) {
+    let estimator = make(0);
+    let name = estimator.name();
+    let p = |x: f64| Point3::new(x, 2.0 * x + 1.0, -x);
+    let line: Vec<_> = (0..50).map(|i| p(0.1 * i as f64)).collect();
+    let moved: Vec<_> = line.iter().map(|q| Point3::new(q.y, -q.x, q.z + 0.3)).collect();
+    let cases = [
+        ("collinear", MatchedPoints::new(line.clone(), moved).unwrap()),
+        ("collinear, identical", MatchedPoints::new(line.clone(), line).unwrap()),
+        ("duplicates", MatchedPoints::new(vec![p(1.0); 50], vec![p(2.0); 50]).unwrap()),
+        ("two", MatchedPoints::new(vec![p(0.0), p(1.0)], vec![p(0.0), p(1.0)]).unwrap()),
+        ("none", MatchedPoints::default()),
+    ];
+    for (case, matches) in cases {
+        if let Ok(est) = estimator.estimate(&matches) {
+            assert!(!est.valid, "{name}: {case} gave a valid estimate");
+        }
+    }
+}
+
+/// The same seed gives the same estimate, twice and on one or two threads.
+pub fn deterministic<E: RobustEstimator + Sync>(make: impl Fn(u64) -> E, outlier_ratio: f64) {
+    let in_pool = |threads: usize, estimator: &E, matches: &MatchedPoints| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| run(estimator, matches))
+    };
+    for seed in SEEDS {
+        let p = problem(800, outlier_ratio, 0.01, seed);
+        let estimator = make(seed);
+        let first = run(&estimator, &p.matches);
+        let again = run(&make(seed), &p.matches);
+        let one = in_pool(1, &estimator, &p.matches);
+        let two = in_pool(2, &estimator, &p.matches);
+        let name = estimator.name();
+        assert_eq!(first, again, "{name}, seed {seed}");
+        assert_eq!(first, one, "{name}, seed {seed}: 1 thread");
+        assert_eq!(first, two, "{name}, seed {seed}: 2 threads");
+    }
+}
