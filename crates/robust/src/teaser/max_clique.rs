@@ -3,9 +3,12 @@
 //! ## Algorithm
 //! 1. **Cores.** Core numbers and a degeneracy ordering by bucket peeling
 //!    (Batagelj–Zaversnik). `max core + 1` bounds the clique size from above.
-//! 2. **Greedy lower bound.** From every vertex (highest core first, skipping vertices whose
-//!    core cannot reach the best so far), grow a clique by repeatedly adding the candidate
-//!    with the most neighbours among the remaining candidates. Choosing by degree *inside
+//! 2. **Greedy lower bound.** Every vertex gets the upper bound `min(core + 1, colours of a
+//!    greedy colouring of its neighbourhood + 1)`. From the vertices in decreasing bound
+//!    order (all of them in [`MaxCliqueMode::Heuristic`], the first [`EXACT_GREEDY_STARTS`]
+//!    in [`MaxCliqueMode::Exact`]), skipping those whose bound cannot reach the best so far,
+//!    grow a clique by repeatedly adding the candidate with the most neighbours among the
+//!    remaining candidates. Choosing by degree *inside
 //!    the candidate set* (rather than by global degree or core, as PMC does) is what finds
 //!    the inlier clique at 99 % outliers, where inliers and outliers have the same degrees.
 //!    In [`MaxCliqueMode::Heuristic`] this is the answer; if it meets the core bound it is
@@ -147,7 +150,11 @@ pub fn max_clique(
     }
     let cores = core_decomposition(graph);
     let core_bound = cores.cores.iter().copied().max().map_or(0, |c| c as usize + 1);
-    let greedy = greedy_clique(graph, &cores.cores);
+    let starts = match mode {
+        MaxCliqueMode::Exact => EXACT_GREEDY_STARTS,
+        MaxCliqueMode::Heuristic => n,
+    };
+    let greedy = greedy_clique(graph, &cores.cores, starts);
     let greedy_size = greedy.len();
     if mode == MaxCliqueMode::Heuristic || greedy_size >= core_bound {
         return MaxClique {
@@ -170,23 +177,42 @@ pub fn max_clique(
     MaxClique { clique, proven_maximum: !timed_out, timed_out, greedy_size, core_bound }
 }
 
-/// The greedy clique: the largest grown from any start, the earliest start (by core
-/// descending, then index) among equals; sorted ascending.
-fn greedy_clique(graph: &ConsistencyGraph, cores: &[u32]) -> Vec<u32> {
+/// Starts of the greedy pass in [`MaxCliqueMode::Exact`]: the branch and bound proves (or
+/// improves) the bound anyway, so a few promising starts suffice.
+pub const EXACT_GREEDY_STARTS: usize = 64;
+
+/// The greedy clique: the largest grown from the starts, the earliest start among equals;
+/// sorted ascending. Starts are ordered by their upper bound `min(core + 1, colours of the
+/// neighbourhood + 1)`, descending, then by index: the neighbourhood colouring is what
+/// tells an inlier from an outlier when their degrees agree. `max_starts` keeps only the
+/// first ones.
+fn greedy_clique(graph: &ConsistencyGraph, cores: &[u32], max_starts: usize) -> Vec<u32> {
+    let words = graph.words();
+    let bounds: Vec<usize> = (0..graph.len())
+        .into_par_iter()
+        .map_init(
+            || (vec![0u64; words], vec![0u64; words]),
+            |(mask, class), v| {
+                mask.copy_from_slice(graph.row(v));
+                (colour_count(graph, mask, class) + 1).min(cores[v] as usize + 1)
+            },
+        )
+        .collect();
     let mut starts: Vec<u32> = (0..graph.len() as u32).collect();
-    starts.sort_by_key(|&v| (std::cmp::Reverse(cores[v as usize]), v));
+    starts.sort_by_key(|&v| (std::cmp::Reverse(bounds[v as usize]), v));
+    starts.truncate(max_starts.max(1));
     let best = AtomicUsize::new(0);
     let grown: Vec<Option<Vec<u32>>> = starts
         .par_iter()
         .map_init(
-            || vec![0u64; graph.words()],
-            |candidates, &v| {
-                // A clique through v has at most core(v) + 1 members; a start that cannot
-                // even tie the best is skipped (ties are kept: they decide determinism).
-                if (cores[v as usize] as usize + 1) < best.load(Ordering::Relaxed) {
+            || GrowScratch::new(graph),
+            |scratch, &v| {
+                // A start that cannot even tie the best is skipped (ties are kept: they
+                // decide which clique wins, so skipping them would depend on timing).
+                if bounds[v as usize] < best.load(Ordering::Relaxed) {
                     return None;
                 }
-                let clique = grow(graph, v as usize, candidates, &best)?;
+                let clique = grow(graph, v as usize, scratch, &best)?;
                 best.fetch_max(clique.len(), Ordering::Relaxed);
                 Some(clique)
             },
@@ -201,42 +227,99 @@ fn greedy_clique(graph: &ConsistencyGraph, cores: &[u32]) -> Vec<u32> {
     result
 }
 
+/// Per-thread buffers of the greedy pass.
+struct GrowScratch {
+    candidates: Vec<u64>,
+    removed: Vec<u64>,
+    members: Vec<u32>,
+    /// `degree[u]`: neighbours of candidate `u` among the candidates (stale elsewhere).
+    degree: Vec<u32>,
+}
+
+impl GrowScratch {
+    fn new(graph: &ConsistencyGraph) -> Self {
+        Self {
+            candidates: vec![0; graph.words()],
+            removed: vec![0; graph.words()],
+            members: Vec::new(),
+            degree: vec![0; graph.len()],
+        }
+    }
+
+    fn recount(&mut self, graph: &ConsistencyGraph, lo: usize, hi: usize) {
+        for &u in &self.members {
+            let row = graph.row(u as usize);
+            self.degree[u as usize] =
+                (lo..hi).map(|w| (row[w] & self.candidates[w]).count_ones()).sum();
+        }
+    }
+}
+
 /// Grows a clique from `v` by most-connected candidate (ties to the lowest index); `None`
-/// once it can no longer reach `best`.
+/// once it can no longer reach `best`. Degrees inside the candidate set are kept up to date
+/// incrementally (subtracting the neighbours of the removed candidates, or recounting when
+/// fewer candidates remain than were removed), so a step costs what it removes.
 fn grow(
     graph: &ConsistencyGraph,
     v: usize,
-    candidates: &mut [u64],
+    s: &mut GrowScratch,
     best: &AtomicUsize,
 ) -> Option<Vec<u32>> {
-    candidates.copy_from_slice(graph.row(v));
+    s.candidates.copy_from_slice(graph.row(v));
+    s.members.clear();
+    for_each_bit(&s.candidates, |u| s.members.push(u as u32));
+    let (mut lo, mut hi) = nonzero_span(&s.candidates);
+    s.recount(graph, lo, hi);
     let mut clique = vec![v as u32];
-    loop {
-        let remaining = popcount(candidates);
-        if remaining == 0 {
-            break;
-        }
-        if clique.len() + remaining < best.load(Ordering::Relaxed) {
+    while !s.members.is_empty() {
+        if clique.len() + s.members.len() < best.load(Ordering::Relaxed) {
             return None;
         }
-        let (lo, hi) = nonzero_span(candidates);
-        let mut chosen = (0usize, 0usize);
-        let mut first = true;
-        for_each_bit(&candidates[lo..hi], |b| {
-            let u = lo * 64 + b;
-            let row = graph.row(u);
-            let inside: usize =
-                (lo..hi).map(|w| (row[w] & candidates[w]).count_ones() as usize).sum();
-            if first || inside > chosen.1 {
-                chosen = (u, inside);
-                first = false;
+        let mut u = s.members[0];
+        for &w in &s.members[1..] {
+            if s.degree[w as usize] > s.degree[u as usize] {
+                u = w;
             }
-        });
-        let u = chosen.0;
-        clique.push(u as u32);
-        let row = graph.row(u);
-        for w in lo..hi {
-            candidates[w] &= row[w];
+        }
+        clique.push(u);
+        // Keep u's neighbours; u itself (no self-loop) lands among the removed.
+        let row_u = graph.row(u as usize);
+        let mut removed = 0;
+        for ((c, r), &keep) in
+            s.candidates[lo..hi].iter_mut().zip(&mut s.removed[lo..hi]).zip(&row_u[lo..hi])
+        {
+            *r = *c & !keep;
+            *c &= keep;
+            removed += r.count_ones() as usize;
+        }
+        let candidates = &s.candidates;
+        s.members.retain(|&w| candidates[w as usize / 64] >> (w % 64) & 1 == 1);
+        if s.members.is_empty() {
+            break;
+        }
+        let old = (lo, hi);
+        (lo, hi) = nonzero_span(&s.candidates[old.0..old.1]);
+        (lo, hi) = (lo + old.0, hi + old.0);
+        if s.members.len() <= removed {
+            s.recount(graph, lo, hi);
+        } else {
+            for w in old.0..old.1 {
+                let mut word = s.removed[w];
+                while word != 0 {
+                    let x = w * 64 + word.trailing_zeros() as usize;
+                    word &= word - 1;
+                    let row_x = graph.row(x);
+                    for (k, (&r, &c)) in row_x[lo..hi].iter().zip(&s.candidates[lo..hi]).enumerate()
+                    {
+                        let mut both = r & c;
+                        while both != 0 {
+                            let y = (lo + k) * 64 + both.trailing_zeros() as usize;
+                            s.degree[y] -= 1;
+                            both &= both - 1;
+                        }
+                    }
+                }
+            }
         }
     }
     clique.sort_unstable();
@@ -287,6 +370,8 @@ impl Local {
 /// Per-thread buffers, reused across subproblems.
 struct Scratch {
     mask: Vec<u64>,
+    /// A second global-width row for [`colour_count`].
+    class: Vec<u64>,
     local_of: Vec<u32>,
     candidates: Vec<u32>,
     inside: Vec<u32>,
@@ -299,6 +384,7 @@ impl Scratch {
     fn new(graph: &ConsistencyGraph) -> Self {
         Self {
             mask: vec![0; graph.words()],
+            class: vec![0; graph.words()],
             local_of: vec![u32::MAX; graph.len()],
             candidates: Vec::new(),
             inside: Vec::new(),
@@ -392,6 +478,18 @@ impl<'a> Search<'a> {
                 scratch.candidates.push(u as u32);
             }
         });
+        if scratch.candidates.len() + 1 < need || self.beaten(scratch.candidates.len() + 1, owner) {
+            return;
+        }
+        // A greedy colouring on the global rows bounds the subproblem before anything is
+        // copied: at high outlier ratios it dismisses almost every outlier's subproblem.
+        for &u in &scratch.candidates {
+            scratch.mask[u as usize / 64] |= 1 << (u % 64);
+        }
+        let colours = colour_count(graph, &mut scratch.mask, &mut scratch.class);
+        if colours + 1 < need || self.beaten(colours + 1, owner) {
+            return;
+        }
         // Neighbourhood cores: with v, a member of a `need`-clique has ≥ need − 2 neighbours
         // among the candidates. Peel until stable.
         loop {
@@ -576,6 +674,38 @@ impl<'a> Search<'a> {
         let mut slot = self.clique.lock().unwrap_or_else(PoisonError::into_inner);
         if slot.as_ref().is_none_or(|(p, _)| *p < packed) {
             *slot = Some((packed, members));
+        }
+    }
+}
+
+/// Colours of a greedy sequential colouring (by index) of the vertices set in `mask`, on the
+/// global rows; clears `mask`. A clique inside `mask` has at most this many members.
+fn colour_count(graph: &ConsistencyGraph, mask: &mut [u64], class: &mut [u64]) -> usize {
+    let (lo, hi) = nonzero_span(mask);
+    let mut colours = 0;
+    let mut first_word = lo;
+    loop {
+        while first_word < hi && mask[first_word] == 0 {
+            first_word += 1;
+        }
+        if first_word >= hi {
+            return colours;
+        }
+        colours += 1;
+        class[first_word..hi].copy_from_slice(&mask[first_word..hi]);
+        let mut w = first_word;
+        while w < hi {
+            let word = class[w];
+            if word == 0 {
+                w += 1;
+                continue;
+            }
+            let v = w * 64 + word.trailing_zeros() as usize;
+            mask[w] &= !(1 << (v % 64));
+            class[w] &= !(1 << (v % 64));
+            for (c, &r) in class[w..hi].iter_mut().zip(&graph.row(v)[w..hi]) {
+                *c &= !r;
+            }
         }
     }
 }
