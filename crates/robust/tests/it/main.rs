@@ -3,6 +3,7 @@
 //! - [`conformance`]: the generic properties every [`RobustEstimator`] must have, and the
 //!   table of outlier ratios each estimator is expected to survive;
 //! - [`estimators`]: those properties called for RANSAC, TEASER and FGR;
+//! - [`teaser_acceptance`]: the TEASER acceptance runs (1000 at 95 %, 5000 at 99 %);
 //! - [`teaser_real_cases`]: TEASER++'s six benchmark cases against their reference R, t, s;
 //! - [`timing`]: TEASER's timing table (printed; a reduced table unless `RUN_SLOW_TESTS=1`).
 //!
@@ -25,5 +26,6 @@
 
 mod conformance;
 mod estimators;
+mod teaser_acceptance;
 mod teaser_real_cases;
 mod timing;
