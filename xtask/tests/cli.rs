@@ -137,3 +137,49 @@ fn bad_input_exits_with_two_and_names_the_file() {
     assert_eq!(o.status.code(), Some(2), "negative voxel");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn register_with_teaser_and_fgr_reports_stage_inliers() {
+    let dir = scratch("estimators");
+    let (src, tgt, gt) = write_pair(&dir);
+    for (estimator, stages) in
+        [("teaser", &["max_clique", "rotation", "translation"][..]), ("fgr", &["fgr"][..])]
+    {
+        let o = xtask(&[
+            "register".as_ref(),
+            src.as_os_str(),
+            tgt.as_os_str(),
+            "--voxel".as_ref(),
+            "0.025".as_ref(),
+            "--gt".as_ref(),
+            gt.as_os_str(),
+            "--estimator".as_ref(),
+            estimator.as_ref(),
+            "--noise-bound".as_ref(),
+            "0.05".as_ref(),
+            "--max-clique-time-limit".as_ref(),
+            "30".as_ref(),
+            "--json".as_ref(),
+        ]);
+        let stdout = String::from_utf8(o.stdout).unwrap();
+        let v: serde_json::Value = serde_json::from_str(stdout.trim())
+            .unwrap_or_else(|e| panic!("{estimator}: {e}: {stdout}"));
+        assert_eq!(v["estimator"], estimator);
+        let mut reported: Vec<&str> =
+            v["stage_inliers"].as_object().unwrap().keys().map(String::as_str).collect();
+        reported.sort_unstable();
+        let mut expected = stages.to_vec();
+        expected.sort_unstable();
+        assert_eq!(reported, expected, "{estimator}");
+        assert_eq!(
+            v["stage_inliers"][stages[stages.len() - 1]],
+            v["n_inliers"],
+            "{estimator}: the last stage's inliers are the estimate's"
+        );
+        if estimator == "teaser" {
+            assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+            assert_eq!(v["ok"], true);
+            assert!(v["eval"]["rre_deg"].as_f64().unwrap() < 5.0, "{v}");
+        }
+    }
+}

@@ -1,4 +1,5 @@
-//! `cargo xtask register SRC TGT`: register two files with the classical pipeline.
+//! `cargo xtask register SRC TGT`: register two files with the classical pipeline, the robust
+//! estimator chosen by `--estimator ransac|teaser|fgr` (TEASER's parameters as flags).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -6,9 +7,16 @@ use std::time::Instant;
 
 use clap::{Args, ValueEnum};
 use msreg_geometry::io::{read_cloud, read_transform, write_ply};
+use msreg_geometry::ports::RobustEstimator as _;
 use msreg_geometry::transform::matrix_rows;
+use msreg_robust::{
+    Fgr, FgrConfig, MaxCliqueMode, RotationTimGraph, ScaleMode, Teaser, TeaserConfig,
+};
 use serde_json::json;
-use xtask::pipeline::{NormalsTowards, PipelineConfig, auto_base_voxel, classical, evaluate};
+use xtask::pipeline::{
+    AnyEstimator, NormalsTowards, PipelineConfig, auto_base_voxel, classical_ransac,
+    classical_with, evaluate,
+};
 
 /// Arguments of `register`.
 #[derive(Debug, Args)]
@@ -27,6 +35,9 @@ pub(crate) struct RegisterArgs {
     /// Robust estimator.
     #[arg(long, value_enum, default_value_t = Estimator::Ransac)]
     estimator: Estimator,
+    /// TEASER parameters (used with `--estimator teaser`).
+    #[command(flatten)]
+    teaser: TeaserArgs,
     /// Refinement after the robust estimate.
     #[arg(long, value_enum, default_value_t = Refine::Icp)]
     refine: Refine,
@@ -55,6 +66,77 @@ pub(crate) struct RegisterArgs {
     pub(crate) json: bool,
 }
 
+/// TEASER's parameters as flags; defaults are the paper's evaluation settings
+/// (`TeaserConfig::paper_3dmatch`) except the noise bound, which follows the data's scale.
+#[derive(Debug, Args)]
+struct TeaserArgs {
+    /// TEASER noise bound β₀, metres (default: the FPFH voxel, 5 cm at 3DMatch's 2.5 cm).
+    #[arg(long)]
+    noise_bound: Option<f64>,
+    /// TEASER cbar2 (squared ratio of the admissible residual to the noise bound).
+    #[arg(long, default_value_t = 1.0)]
+    cbar2: f64,
+    /// Estimate the scale by TLS instead of assuming 1 (O(N²) memory).
+    #[arg(long)]
+    estimate_scale: bool,
+    /// TEASER maximum-clique mode.
+    #[arg(long, value_enum, default_value_t = CliqueMode::Exact)]
+    max_clique: CliqueMode,
+    /// Wall-clock limit of the exact clique search, seconds.
+    #[arg(long, default_value_t = 3600.0)]
+    max_clique_time_limit: f64,
+    /// Rotation measurements from the clique.
+    #[arg(long, value_enum, default_value_t = TimGraph::Chain)]
+    rotation_tim_graph: TimGraph,
+    /// GNC-TLS factor (> 1).
+    #[arg(long, default_value_t = 1.4)]
+    rotation_gnc_factor: f64,
+    /// GNC-TLS iteration cap.
+    #[arg(long, default_value_t = 100)]
+    rotation_max_iterations: usize,
+    /// GNC-TLS cost-change threshold, m².
+    #[arg(long, default_value_t = 1e-12)]
+    rotation_cost_threshold: f64,
+}
+
+impl TeaserArgs {
+    fn config(&self, default_noise_bound_m: f64) -> TeaserConfig {
+        TeaserConfig {
+            noise_bound_m: self.noise_bound.unwrap_or(default_noise_bound_m),
+            cbar2: self.cbar2,
+            scale: if self.estimate_scale { ScaleMode::Estimate } else { ScaleMode::Known },
+            max_clique: match self.max_clique {
+                CliqueMode::Exact => MaxCliqueMode::Exact,
+                CliqueMode::Heuristic => MaxCliqueMode::Heuristic,
+            },
+            max_clique_time_limit_s: self.max_clique_time_limit,
+            rotation_tim_graph: match self.rotation_tim_graph {
+                TimGraph::Chain => RotationTimGraph::Chain,
+                TimGraph::Complete => RotationTimGraph::Complete,
+            },
+            rotation_gnc_factor: self.rotation_gnc_factor,
+            rotation_max_iterations: self.rotation_max_iterations,
+            rotation_cost_threshold_m2: self.rotation_cost_threshold,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum CliqueMode {
+    /// Provably maximum clique (branch and bound, with the time limit).
+    Exact,
+    /// The greedy clique only.
+    Heuristic,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum TimGraph {
+    /// Consecutive clique members, closed into a loop.
+    Chain,
+    /// Every pair of clique members.
+    Complete,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Descriptor {
     /// Fast Point Feature Histograms (33-d).
@@ -65,6 +147,10 @@ enum Descriptor {
 enum Estimator {
     /// Feature-matching RANSAC with edge-length and distance checks.
     Ransac,
+    /// TEASER: max clique, GNC-TLS rotation, adaptive-voting translation.
+    Teaser,
+    /// Fast Global Registration (Geman–McClure IRLS, TP3D's schedule).
+    Fgr,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -114,7 +200,19 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
         Towards::Origin => NormalsTowards::Origin,
         Towards::Centroid => NormalsTowards::Centroid,
     };
-    let pipeline = classical(&config)?;
+    // RANSAC's and FGR's inlier distance, 1.5 FPFH voxels.
+    let inlier_distance_m = f64::from(config.ransac_distance_voxels * config.fpfh_voxel_m());
+    let estimator = match args.estimator {
+        Estimator::Ransac => AnyEstimator::Ransac(classical_ransac(&config)?),
+        Estimator::Teaser => {
+            AnyEstimator::Teaser(Teaser::new(args.teaser.config(f64::from(config.fpfh_voxel_m())))?)
+        }
+        Estimator::Fgr => {
+            AnyEstimator::Fgr(Fgr::new(FgrConfig { inlier_distance_m, ..FgrConfig::tp3d() })?)
+        }
+    };
+    let estimator_name = estimator.name().to_string();
+    let pipeline = classical_with(&config, estimator)?;
     let mut outcome = pipeline.run(&src, &tgt, &config)?;
     outcome.timings.load = load_s;
     outcome.timings.total = start.elapsed().as_secs_f64();
@@ -123,11 +221,17 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
         write_ply(out, &src.transformed(&outcome.t_tgt_from_src))?;
     }
     let eval = gt.map(|gt| evaluate(&outcome, &gt, config.inlier_distance_m()));
+    let stage_inliers: serde_json::Map<String, serde_json::Value> = outcome
+        .estimate
+        .stages
+        .iter()
+        .map(|s| (s.stage.to_string(), s.inliers.len().into()))
+        .collect();
     let report = json!({
         "ok": outcome.valid,
         "T_tgt_from_src": matrix_rows(&outcome.t_tgt_from_src),
         "descriptor": "fpfh",
-        "estimator": "ransac",
+        "estimator": estimator_name,
         "refine": if config.refine { "icp" } else { "none" },
         "voxel_m": base_voxel_m,
         "voxel_auto": voxel_auto,
@@ -135,6 +239,7 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
         "n_tgt": tgt.len(),
         "n_correspondences": outcome.matches.len(),
         "n_inliers": outcome.estimate.inliers.len(),
+        "stage_inliers": stage_inliers,
         "timings_s": outcome.timings,
         "eval": eval,
     });
@@ -172,6 +277,7 @@ fn print_human(src: &Path, tgt: &Path, report: &serde_json::Value) {
         report["n_correspondences"],
         report["n_inliers"]
     );
+    println!("estimator {}, inliers per stage: {}", report["estimator"], report["stage_inliers"]);
     if let Some(eval) = report.get("eval").filter(|e| !e.is_null()) {
         println!(
             "rotation error {:.3}°, translation error {:.4} m, inlier ratio {:.3}",

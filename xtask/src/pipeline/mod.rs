@@ -17,7 +17,7 @@ use msreg_geometry::ports::{
 use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
 use msreg_geometry::voxel::{VoxelMode, voxelize};
 use msreg_geometry::{MatchedPoints, PointCloud};
-use msreg_robust::{Icp, IcpConfig, Ransac, RansacConfig};
+use msreg_robust::{Fgr, Icp, IcpConfig, Ransac, RansacConfig, Teaser};
 use nalgebra::{Isometry3, Point3};
 
 pub use auto_voxel::auto_base_voxel;
@@ -181,6 +181,61 @@ pub fn classical(config: &PipelineConfig) -> anyhow::Result<ClassicalPipeline> {
         estimator: Ransac::new(ransac)?,
         refiner: config.refine.then(|| Icp::new(icp)).transpose()?,
     })
+}
+
+/// A robust estimator chosen at run time (the CLI's `--estimator`). All of them report
+/// `msreg_robust::Error`, so one enum dispatches without boxing.
+#[derive(Debug, Clone)]
+pub enum AnyEstimator {
+    /// Feature-matching RANSAC.
+    Ransac(Ransac),
+    /// TEASER (max clique, GNC-TLS rotation, adaptive-voting translation).
+    Teaser(Teaser),
+    /// Fast Global Registration.
+    Fgr(Fgr),
+}
+
+impl RobustEstimator for AnyEstimator {
+    type Error = msreg_robust::Error;
+
+    fn name(&self) -> &str {
+        match self {
+            Self::Ransac(e) => e.name(),
+            Self::Teaser(e) => e.name(),
+            Self::Fgr(e) => e.name(),
+        }
+    }
+
+    fn estimate(&self, matches: &MatchedPoints) -> Result<Estimate, Self::Error> {
+        match self {
+            Self::Ransac(e) => e.estimate(matches),
+            Self::Teaser(e) => e.estimate(matches),
+            Self::Fgr(e) => e.estimate(matches),
+        }
+    }
+}
+
+/// The classical pipeline with an estimator chosen at run time.
+pub type ConfigurablePipeline = Pipeline<Fpfh, MutualMatcher, AnyEstimator, Icp>;
+
+/// [`classical`] with `estimator` in place of its RANSAC.
+///
+/// # Errors
+/// As [`classical`].
+pub fn classical_with(
+    config: &PipelineConfig,
+    estimator: AnyEstimator,
+) -> anyhow::Result<ConfigurablePipeline> {
+    let Pipeline { extractor, matcher, refiner, .. } = classical(config)?;
+    Ok(Pipeline { extractor, matcher, estimator, refiner })
+}
+
+/// The RANSAC of [`classical`], for callers that choose the estimator.
+///
+/// # Errors
+/// As [`classical`].
+pub fn classical_ransac(config: &PipelineConfig) -> anyhow::Result<Ransac> {
+    Ok(classical(config)?.estimator)
 }
 
 impl<D, M, E, R> Pipeline<D, M, E, R>
