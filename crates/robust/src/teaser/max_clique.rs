@@ -8,7 +8,8 @@
 //!    order (all of them in [`MaxCliqueMode::Heuristic`], the first [`EXACT_GREEDY_STARTS`]
 //!    in [`MaxCliqueMode::Exact`]), skipping those whose bound cannot reach the best so far,
 //!    grow a clique by repeatedly adding the candidate with the most neighbours among the
-//!    remaining candidates. Choosing by degree *inside
+//!    remaining candidates. Starts run in batches of 64; members of the best clique of the
+//!    earlier batches are not grown from again. Choosing by degree *inside
 //!    the candidate set* (rather than by global degree or core, as PMC does) is what finds
 //!    the inlier clique at 99 % outliers, where inliers and outliers have the same degrees.
 //!    In [`MaxCliqueMode::Heuristic`] this is the answer; if it meets the core bound it is
@@ -181,6 +182,11 @@ pub fn max_clique(
 /// improves) the bound anyway, so a few promising starts suffice.
 pub const EXACT_GREEDY_STARTS: usize = 64;
 
+/// Starts grown in parallel before the best clique is updated; a start that is a member of
+/// the best clique of the earlier batches is skipped. The batches make that skip (and so
+/// the result) independent of the thread count.
+const GREEDY_BATCH: usize = 64;
+
 /// The greedy clique: the largest grown from the starts, the earliest start among equals;
 /// sorted ascending. Starts are ordered by their upper bound `min(core + 1, colours of the
 /// neighbourhood + 1)`, descending, then by index: the neighbourhood colouring is what
@@ -201,27 +207,39 @@ fn greedy_clique(graph: &ConsistencyGraph, cores: &[u32], max_starts: usize) -> 
     let mut starts: Vec<u32> = (0..graph.len() as u32).collect();
     starts.sort_by_key(|&v| (std::cmp::Reverse(bounds[v as usize]), v));
     starts.truncate(max_starts.max(1));
-    let best = AtomicUsize::new(0);
-    let grown: Vec<Option<Vec<u32>>> = starts
-        .par_iter()
-        .map_init(
-            || GrowScratch::new(graph),
-            |scratch, &v| {
-                // A start that cannot even tie the best is skipped (ties are kept: they
-                // decide which clique wins, so skipping them would depend on timing).
-                if bounds[v as usize] < best.load(Ordering::Relaxed) {
-                    return None;
-                }
-                let clique = grow(graph, v as usize, scratch, &best)?;
-                best.fetch_max(clique.len(), Ordering::Relaxed);
-                Some(clique)
-            },
-        )
-        .collect();
     let mut result: Vec<u32> = Vec::new();
-    for clique in grown.into_iter().flatten() {
-        if clique.len() > result.len() {
-            result = clique;
+    let mut in_result = vec![false; graph.len()];
+    for batch in starts.chunks(GREEDY_BATCH) {
+        // A later batch matters only with a strictly larger clique (ties go to the earlier
+        // start); within a batch, ties are kept: they decide which clique wins, so cutting
+        // them would depend on timing.
+        let best = AtomicUsize::new(if result.is_empty() { 0 } else { result.len() + 1 });
+        let grown: Vec<Option<Vec<u32>>> = batch
+            .par_iter()
+            .map_init(
+                || GrowScratch::new(graph),
+                |scratch, &v| {
+                    // Members of the best clique so far would mostly grow it again.
+                    if in_result[v as usize] || bounds[v as usize] < best.load(Ordering::Relaxed) {
+                        return None;
+                    }
+                    let clique = grow(graph, v as usize, scratch, &best)?;
+                    best.fetch_max(clique.len(), Ordering::Relaxed);
+                    Some(clique)
+                },
+            )
+            .collect();
+        let mut improved = false;
+        for clique in grown.into_iter().flatten() {
+            if clique.len() > result.len() {
+                result = clique;
+                improved = true;
+            }
+        }
+        if improved {
+            for &v in &result {
+                in_result[v as usize] = true;
+            }
         }
     }
     result
