@@ -5,8 +5,8 @@
 //!    (Batagelj–Zaversnik). `max core + 1` bounds the clique size from above.
 //! 2. **Greedy lower bound.** Every vertex gets the upper bound `min(core + 1, colours of a
 //!    greedy colouring of its neighbourhood + 1)`. From the vertices in decreasing bound
-//!    order (all of them in [`MaxCliqueMode::Heuristic`], the first [`EXACT_GREEDY_STARTS`]
-//!    in [`MaxCliqueMode::Exact`]), skipping those whose bound cannot reach the best so far,
+//!    order (the first [`HEURISTIC_GREEDY_STARTS`] in [`MaxCliqueMode::Heuristic`], the first
+//!    [`EXACT_GREEDY_STARTS`] in [`MaxCliqueMode::Exact`]), skipping those whose bound cannot reach the best so far,
 //!    grow a clique by repeatedly adding the candidate with the most neighbours among the
 //!    remaining candidates. Starts run in batches of 64; members of the best clique of the
 //!    earlier batches are not grown from again. Choosing by degree *inside
@@ -153,7 +153,7 @@ pub fn max_clique(
     let core_bound = cores.cores.iter().copied().max().map_or(0, |c| c as usize + 1);
     let starts = match mode {
         MaxCliqueMode::Exact => EXACT_GREEDY_STARTS,
-        MaxCliqueMode::Heuristic => n,
+        MaxCliqueMode::Heuristic => HEURISTIC_GREEDY_STARTS,
     };
     let greedy = greedy_clique(graph, &cores.cores, starts);
     let greedy_size = greedy.len();
@@ -182,10 +182,16 @@ pub fn max_clique(
 /// improves) the bound anyway, so a few promising starts suffice.
 pub const EXACT_GREEDY_STARTS: usize = 64;
 
+/// Starts of the greedy pass in [`MaxCliqueMode::Heuristic`]: four batches. PMC grows from
+/// every vertex; ordering the starts by their colour bound puts the promising ones first, and
+/// growing from all of them made the heuristic slower than the exact search on large cliques
+/// (every non-member of a 500-clique whose bound reaches 500 was grown again).
+pub const HEURISTIC_GREEDY_STARTS: usize = 4 * GREEDY_BATCH;
+
 /// Starts grown in parallel before the best clique is updated; a start that is a member of
 /// the best clique of the earlier batches is skipped. The batches make that skip (and so
 /// the result) independent of the thread count.
-const GREEDY_BATCH: usize = 64;
+pub const GREEDY_BATCH: usize = 64;
 
 /// The greedy clique: the largest grown from the starts, the earliest start among equals;
 /// sorted ascending. Starts are ordered by their upper bound `min(core + 1, colours of the
