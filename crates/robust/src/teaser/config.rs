@@ -11,8 +11,9 @@ pub enum ScaleMode {
     Known,
     /// The scale is estimated by scalar TLS (adaptive voting) over the length ratios of all
     /// `N(N−1)/2` pairwise measurements (TEASER++'s `estimate_scaling = true`). This mode
-    /// stores every pairwise ratio: O(N²) memory, about 48 bytes per pair (600 MB at
-    /// N = 5000), as TEASER++ does; [`ScaleMode::Known`] needs none of it.
+    /// stores every pairwise ratio and its range, then sorts their interval ends: O(N²)
+    /// memory, up to about 64 bytes per pair at peak (0.8 GB at N = 5000), as TEASER++ keeps
+    /// all pairs too; [`ScaleMode::Known`] needs none of it.
     Estimate,
 }
 

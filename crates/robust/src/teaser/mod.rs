@@ -14,8 +14,12 @@
 //!    `2·β₀/s`;
 //! 5. [`translation`]: component-wise scalar TLS over `dst_k − s·R·src_k` on the clique.
 //!
-//! The [`Estimate`] lists the inliers of the three stages (`"max_clique"`, `"rotation"`,
-//! `"translation"`); its final inliers are the translation stage's.
+//! The [`Estimate`] lists the inliers of the three stages, as correspondence indices:
+//! `"max_clique"` (the clique), `"rotation"` (the clique members that are an endpoint of at
+//! least one measurement GNC-TLS kept; the measurements themselves are in
+//! [`TeaserOutcome::rotation_inlier_pairs`]) and `"translation"` (the clique members within
+//! `β₀·√cbar2` of the translation on every axis). Its final inliers are the translation
+//! stage's.
 //!
 //! ## Validity
 //! TEASER++ declares every solution with a clique of two or more members valid. This
@@ -23,7 +27,7 @@
 //! yields `valid == false` instead of an arbitrary rotation: at least 3 correspondences,
 //! a clique of at least 2, at least 3 translation inliers, and rotation-inlier measurements
 //! that are not all parallel (second singular value of `Σ s_k d_kᵀ` above
-//! [`RANK_TOLERANCE`](crate::kabsch::RANK_TOLERANCE) of the first). Fewer than 3
+//! [`RANK_TOLERANCE`] of the first). Fewer than 3
 //! correspondences is an invalid result, not an error (the contract for TEASER).
 
 pub mod config;
