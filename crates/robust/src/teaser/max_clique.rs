@@ -842,6 +842,40 @@ mod tests {
         }
     }
 
+    /// [`grow`] with every degree recounted from scratch at every step.
+    fn grow_naive(graph: &ConsistencyGraph, v: usize) -> Vec<u32> {
+        let mut candidates: Vec<usize> =
+            (0..graph.len()).filter(|&u| graph.has_edge(v, u)).collect();
+        let mut clique = vec![v as u32];
+        while !candidates.is_empty() {
+            let inside = |u: usize| candidates.iter().filter(|&&w| graph.has_edge(u, w)).count();
+            let mut u = candidates[0];
+            for &w in &candidates[1..] {
+                if inside(w) > inside(u) {
+                    u = w;
+                }
+            }
+            clique.push(u as u32);
+            candidates.retain(|&w| graph.has_edge(u, w));
+        }
+        clique.sort_unstable();
+        clique
+    }
+
+    #[test]
+    fn incremental_greedy_matches_the_naive_one() {
+        for seed in 0..8 {
+            let planted: Vec<u32> = (0..200).step_by(7).collect();
+            let graph = random_graph(200, [0.1, 0.3, 0.5, 0.8][seed as usize % 4], &planted, seed);
+            let mut scratch = GrowScratch::new(&graph);
+            let never_cut = AtomicUsize::new(0);
+            for v in (0..200).step_by(13) {
+                let fast = grow(&graph, v, &mut scratch, &never_cut).unwrap();
+                assert_eq!(fast, grow_naive(&graph, v), "seed {seed}, start {v}");
+            }
+        }
+    }
+
     #[test]
     fn core_numbers_of_known_graphs() {
         // A 4-clique {0,1,2,3} with a tail 3–4–5.
