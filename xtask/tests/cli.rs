@@ -168,8 +168,11 @@ fn udge_preview_writes_pairs_with_coloured_positives() {
     ]);
     assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
     let files: Vec<&str> = std::str::from_utf8(&o.stdout).unwrap().lines().collect();
-    assert_eq!(files.len(), 4, "two pairs, two files each: {files:?}");
-    for f in files {
+    assert_eq!(files.len(), 6, "two pairs, two PLY files and a PNG each: {files:?}");
+    for png in files.iter().filter(|f| f.ends_with(".png")) {
+        assert!(std::fs::metadata(png).unwrap().len() > 1000, "{png}");
+    }
+    for f in files.iter().filter(|f| f.ends_with(".ply")) {
         let cloud = msreg_geometry::io::read_cloud(Path::new(f)).unwrap();
         let colors = cloud.colors().unwrap();
         let grey = colors.iter().filter(|c| c[0] == c[1] && c[1] == c[2]).count();

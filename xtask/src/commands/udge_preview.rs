@@ -1,10 +1,13 @@
 //! `cargo xtask udge-preview --scans DIR --preset P --out DIR`: write a few UDGE pairs as PLY
-//! files (positives coloured) so a user can see what the network will train on.
+//! files and one PNG per pair (positives coloured) so a user can see what the network will
+//! train on.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, ValueEnum};
+use msreg_bench::render::{RenderConfig, render_coloured_panels, save_png};
+use msreg_geometry::io::read_cloud;
 use msreg_udge::presets::{Preset, UdgeConfig};
 use msreg_udge::preview::preview_pairs;
 use msreg_udge::sources::{Normalization, ScanOptions, SensorPosition, UnlabelledScans};
@@ -42,6 +45,17 @@ enum PresetArg {
     Modelnet,
 }
 
+impl PresetArg {
+    fn name(self) -> &'static str {
+        match self {
+            Self::ThreeDMatch => "3dmatch",
+            Self::Eth => "eth",
+            Self::Tum => "tum",
+            Self::Modelnet => "modelnet",
+        }
+    }
+}
+
 pub(crate) fn run(args: &UdgePreviewArgs) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(args.pairs > 0, "--pairs must be positive");
     let (preset, normalization) = match args.preset {
@@ -54,8 +68,25 @@ pub(crate) fn run(args: &UdgePreviewArgs) -> anyhow::Result<ExitCode> {
     let source = UnlabelledScans::from_dir(&args.scans, UdgeConfig::preset(preset)?, options)?;
     std::fs::create_dir_all(&args.out)?;
     let files = preview_pairs(&source, args.pairs, args.seed, &args.out)?;
-    for f in &files {
-        println!("{}", f.display());
+    for (k, sides) in files.chunks(2).enumerate() {
+        for f in sides {
+            println!("{}", f.display());
+        }
+        if let [src, tgt] = sides {
+            let (src, tgt) = (read_cloud(src)?, read_cloud(tgt)?);
+            let caption = [format!(
+                "UDGE pair {k} ({} preset): positives share a colour, other points grey",
+                args.preset.name()
+            )];
+            let image = render_coloured_panels(
+                &[("source", &src), ("target", &tgt)],
+                &caption,
+                &RenderConfig::standard(),
+            )?;
+            let png = args.out.join(format!("pair_{k:03}.png"));
+            save_png(&image, &png)?;
+            println!("{}", png.display());
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

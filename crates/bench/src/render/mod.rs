@@ -32,7 +32,7 @@ use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
 use nalgebra::{Isometry3, Point3};
 
 use crate::error::{Error, Result};
-use camera::Camera;
+use camera::{Camera, Projected};
 use canvas::Canvas;
 
 /// Source colour: Okabe–Ito orange (colour-blind safe against the blue).
@@ -42,6 +42,7 @@ pub const TARGET_RGB: [u8; 3] = [0, 114, 178];
 const BACKGROUND_RGB: [u8; 3] = [255, 255, 255];
 const TEXT_RGB: [u8; 3] = [20, 20, 20];
 const SEPARATOR_RGB: [u8; 3] = [180, 180, 180];
+const GREY_RGB: [u8; 3] = [150, 150, 150];
 
 /// Image layout.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -160,6 +161,75 @@ pub fn render_registration(view: &RegistrationView<'_>, config: &RenderConfig) -
     Ok(out)
 }
 
+/// Renders each `(title, cloud)` in its own panel, side by side, each with its own camera
+/// (clouds in unrelated frames, such as the two sides of a UDGE pair), points in the cloud's
+/// own colours (grey without colours); grey points are depth-shaded, and points of any other
+/// colour are highlighted: drawn on top, a pixel larger, unshaded. `caption` lines go under
+/// the panels.
+///
+/// # Errors
+/// [`Error::Render`] for no panel, an empty layout, or a cloud with fewer than 3 points.
+pub fn render_coloured_panels(
+    panels: &[(&str, &PointCloud)],
+    caption: &[String],
+    config: &RenderConfig,
+) -> Result<RgbImage> {
+    let (w, h) = (config.panel_width_px, config.panel_height_px);
+    if panels.is_empty() || w == 0 || h == 0 {
+        return Err(Error::Render("need at least one panel of at least one pixel".into()));
+    }
+    let line_h = 10 * config.text_scale;
+    let footer_h = line_h * caption.len() as u32 + config.text_scale * 4;
+    let mut out =
+        RgbImage::from_pixel(w * panels.len() as u32, h + footer_h, image::Rgb(BACKGROUND_RGB));
+    for (k, (title, cloud)) in panels.iter().enumerate() {
+        let points: Vec<Point3<f64>> = cloud.positions().iter().map(|p| p.cast::<f64>()).collect();
+        let camera = Camera::fit(&points, &points, &Point3::origin(), w, h).ok_or_else(|| {
+            Error::Render(format!("panel {title}: need at least 3 points, got {}", cloud.len()))
+        })?;
+        let projected: Vec<_> = points.iter().map(|p| camera.project(p)).collect();
+        let (lo, hi) = projected.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), q| {
+            (lo.min(q.nearness_m), hi.max(q.nearness_m))
+        });
+        let span = (hi - lo).max(1e-9);
+        let mut canvas = Canvas::new(w, h, BACKGROUND_RGB);
+        let is_grey = |c: &[u8; 3]| c[0] == c[1] && c[1] == c[2];
+        let color_of = |i: usize| cloud.colors().map_or(GREY_RGB, |c| c[i]);
+        for (i, q) in projected.iter().enumerate().filter(|(i, _)| is_grey(&color_of(*i))) {
+            let shade = 0.45 + 0.55 * ((q.nearness_m - lo) / span).clamp(0.0, 1.0);
+            canvas.splat(q, color_of(i), shade, i64::from(config.point_radius_px));
+        }
+        // Coloured points are the highlighted ones: on top of the grey ones, a pixel larger.
+        for (i, q) in projected.iter().enumerate().filter(|(i, _)| !is_grey(&color_of(*i))) {
+            let on_top = Projected { nearness_m: f64::INFINITY, ..*q };
+            canvas.splat(&on_top, color_of(i), 1.0, i64::from(config.point_radius_px) + 1);
+        }
+        canvas.text(
+            title,
+            config.text_scale * 4,
+            config.text_scale * 4,
+            config.text_scale,
+            TEXT_RGB,
+        );
+        if k > 0 {
+            canvas.vertical_rule(0, SEPARATOR_RGB);
+        }
+        image::imageops::overlay(&mut out, &canvas.into_image(), i64::from(w) * k as i64, 0);
+    }
+    let mut footer = Canvas::new(out.width(), footer_h, BACKGROUND_RGB);
+    for (i, line) in caption.iter().enumerate() {
+        footer.text(
+            line,
+            config.text_scale * 4,
+            config.text_scale * 2 + line_h * i as u32,
+            config.text_scale,
+            TEXT_RGB,
+        );
+    }
+    image::imageops::overlay(&mut out, &footer.into_image(), 0, i64::from(h));
+    Ok(out)
+}
+
 fn caption_lines(view: &RegistrationView<'_>) -> Vec<String> {
     let mut lines = vec![format!(
         "source (orange) {} points, target (blue) {} points",
@@ -185,4 +255,62 @@ pub fn save_png(image: &RgbImage, path: &Path) -> Result<()> {
     image
         .save_with_format(path, image::ImageFormat::Png)
         .map_err(|e| Error::Io { path: path.to_path_buf(), source: std::io::Error::other(e) })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn square(n: usize, color: Option<[u8; 3]>) -> PointCloud {
+        let c = PointCloud::new(
+            (0..n * n)
+                .map(|i| Point3::new((i % n) as f32 * 0.01, (i / n) as f32 * 0.01, 0.0))
+                .collect(),
+        );
+        match color {
+            Some(rgb) => c.with_colors(vec![rgb; n * n]).unwrap(),
+            None => c,
+        }
+    }
+
+    #[test]
+    fn coloured_panels_use_the_clouds_colours() {
+        let red = square(30, Some([255, 0, 0]));
+        let plain = square(30, None);
+        let config = RenderConfig {
+            panel_width_px: 80,
+            panel_height_px: 60,
+            point_radius_px: 0,
+            text_scale: 1,
+        };
+        let img =
+            render_coloured_panels(&[("a", &red), ("b", &plain)], &["x".into()], &config).unwrap();
+        assert_eq!(img.dimensions(), (160, 60 + 14));
+        let reddish = |x0: u32| {
+            (x0..x0 + 80)
+                .flat_map(|x| (0..60).map(move |y| (x, y)))
+                .filter(|&(x, y)| {
+                    let p = img.get_pixel(x, y).0;
+                    p[0] > 100 && p[1] == 0 && p[2] == 0
+                })
+                .count()
+        };
+        assert!(reddish(0) > 500, "the red cloud is drawn in red");
+        assert_eq!(reddish(80), 0, "the plain cloud is grey");
+        assert!(render_coloured_panels(&[], &[], &config).is_err());
+        assert!(render_coloured_panels(&[("tiny", &square(1, None))], &[], &config).is_err());
+    }
+
+    #[test]
+    fn registration_needs_points() {
+        let c = square(1, None);
+        let view = RegistrationView {
+            src: &c,
+            tgt: &c,
+            t_tgt_from_src_estimate: Isometry3::identity(),
+            t_tgt_from_src_truth: None,
+            caption: vec![],
+        };
+        assert!(render_registration(&view, &RenderConfig::standard()).is_err());
+    }
 }
