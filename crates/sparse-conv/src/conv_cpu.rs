@@ -1,0 +1,183 @@
+//! CPU kernels of the sparse convolution: gather → GEMM → scatter per kernel offset.
+//!
+//! Every kernel writes disjoint memory per rayon task, so there are no atomics and the
+//! result does not depend on the thread count: the forward and data-gradient kernels split
+//! the *destination rows* into fixed blocks, and the weight-gradient kernel computes one
+//! partial product per (offset, pair chunk) and sums the chunks in a fixed order.
+
+use rayon::prelude::*;
+
+use crate::kernel_map::{KernelMap, OffsetPairs};
+use crate::matmul::{MatRef, Scalar, matmul};
+
+/// Destination rows per rayon task. Large enough that each per-offset GEMM has a few
+/// hundred rows, small enough to balance 2 threads on ~20k voxels and keep a block's output
+/// (rows × 128 channels) in L2.
+const ROWS_PER_BLOCK: usize = 512;
+
+/// Pairs per partial product of the weight gradient.
+const PAIRS_PER_WEIGHT_CHUNK: usize = 8192;
+
+/// Which side of the pairs is read (gathered) and which is written (scattered).
+fn roles(p: &OffsetPairs, transposed: bool) -> (&[u32], &[u32]) {
+    if transposed { (&p.out_rows, &p.in_rows) } else { (&p.in_rows, &p.out_rows) }
+}
+
+fn is_contiguous_run(rows: &[u32]) -> bool {
+    match (rows.first(), rows.last()) {
+        (Some(&a), Some(&b)) => (b - a) as usize + 1 == rows.len(),
+        _ => false,
+    }
+}
+
+/// Copies rows `rows` of the row-major `src` (`cols` wide) into `buf`.
+fn gather_rows<T: Scalar>(src: &[T], cols: usize, rows: &[u32], buf: &mut Vec<T>) {
+    buf.clear();
+    buf.reserve(rows.len() * cols);
+    for &r in rows {
+        let r = r as usize;
+        buf.extend_from_slice(&src[r * cols..(r + 1) * cols]);
+    }
+}
+
+/// A row-major view of `rows` of `src`, copying only when they are not one contiguous run.
+fn rows_view<'a, T: Scalar>(
+    src: &'a [T],
+    cols: usize,
+    rows: &[u32],
+    buf: &'a mut Vec<T>,
+) -> MatRef<'a, T> {
+    if is_contiguous_run(rows) {
+        let r0 = rows[0] as usize;
+        MatRef::row_major(&src[r0 * cols..(r0 + rows.len()) * cols], cols)
+    } else {
+        gather_rows(src, cols, rows, buf);
+        MatRef::row_major(buf.as_slice(), cols)
+    }
+}
+
+/// How the weight tensor `(offsets, a, b)` is read for one offset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum WeightLayout {
+    /// Stored `(offsets, c_src, c_dst)`: used as is.
+    SrcDst,
+    /// Stored `(offsets, c_dst, c_src)`: used transposed (the data gradient).
+    DstSrc,
+}
+
+/// Sizes of one gather-GEMM-scatter.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ConvDims {
+    /// Channels of the gathered (source) rows.
+    pub(crate) c_src: usize,
+    /// Channels of the scattered (destination) rows.
+    pub(crate) c_dst: usize,
+    /// Rows of the destination.
+    pub(crate) n_dst: usize,
+}
+
+/// `dst[o] = Σ_k Σ_{(s, o) ∈ pairs_k} src[s] · W_k`, with the pair sides chosen by
+/// `transposed` (see [`KernelMap`]). Returns the row-major `n_dst × c_dst` result.
+pub(crate) fn gather_gemm_scatter<T: Scalar>(
+    map: &KernelMap,
+    transposed: bool,
+    src: &[T],
+    weight: &[T],
+    layout: WeightLayout,
+    dims: ConvDims,
+) -> Vec<T> {
+    let ConvDims { c_src, c_dst, n_dst } = dims;
+    let mut dst = vec![T::ZERO; n_dst * c_dst];
+    if c_dst == 0 || n_dst == 0 {
+        return dst;
+    }
+    let w_len = c_src * c_dst;
+    dst.par_chunks_mut(ROWS_PER_BLOCK * c_dst).enumerate().for_each_init(
+        || (Vec::new(), Vec::new()),
+        |(gather_buf, product_buf), (block, dst_block)| {
+            let row0 = block * ROWS_PER_BLOCK;
+            let row1 = row0 + dst_block.len() / c_dst;
+            for (k, pairs) in map.pairs().iter().enumerate() {
+                let (gather, scatter) = roles(pairs, transposed);
+                let lo = scatter.partition_point(|&r| (r as usize) < row0);
+                let hi = lo + scatter[lo..].partition_point(|&r| (r as usize) < row1);
+                if lo == hi {
+                    continue;
+                }
+                let (gather, scatter) = (&gather[lo..hi], &scatter[lo..hi]);
+                let m = hi - lo;
+                let w_k = &weight[k * w_len..(k + 1) * w_len];
+                let w_k = match layout {
+                    WeightLayout::SrcDst => MatRef::row_major(w_k, c_dst),
+                    WeightLayout::DstSrc => MatRef::row_major_transposed(w_k, c_src),
+                };
+                let lhs = rows_view(src, c_src, gather, gather_buf);
+                if is_contiguous_run(scatter) {
+                    // The centre offset of a submanifold map is the identity: accumulate in place.
+                    let r0 = scatter[0] as usize - row0;
+                    matmul(m, c_dst, c_src, &mut dst_block[r0 * c_dst..], c_dst, true, lhs, w_k);
+                } else {
+                    product_buf.resize(m * c_dst, T::ZERO);
+                    matmul(m, c_dst, c_src, product_buf, c_dst, false, lhs, w_k);
+                    for (j, &r) in scatter.iter().enumerate() {
+                        let r = r as usize - row0;
+                        let out = &mut dst_block[r * c_dst..(r + 1) * c_dst];
+                        let prod = &product_buf[j * c_dst..(j + 1) * c_dst];
+                        for (o, &p) in out.iter_mut().zip(prod) {
+                            *o += p;
+                        }
+                    }
+                }
+            }
+        },
+    );
+    dst
+}
+
+/// `dW_k = Σ_{(s, d) ∈ pairs_k} x[s]ᵀ · dy[d]`, the weight gradient of
+/// [`gather_gemm_scatter`] with `src = x` and `dst`'s gradient `dy`. Returns
+/// `(offsets, c_x, c_dy)` row-major.
+pub(crate) fn weight_grad<T: Scalar>(
+    map: &KernelMap,
+    transposed: bool,
+    x: &[T],
+    c_x: usize,
+    dy: &[T],
+    c_dy: usize,
+) -> Vec<T> {
+    let w_len = c_x * c_dy;
+    let mut tasks = Vec::new();
+    for (k, p) in map.pairs().iter().enumerate() {
+        for lo in (0..p.len()).step_by(PAIRS_PER_WEIGHT_CHUNK) {
+            tasks.push((k, lo, (lo + PAIRS_PER_WEIGHT_CHUNK).min(p.len())));
+        }
+    }
+    let partials: Vec<Vec<T>> = tasks
+        .par_iter()
+        .map_init(
+            || (Vec::new(), Vec::new()),
+            |(x_buf, dy_buf), &(k, lo, hi)| {
+                let (gather, scatter) = roles(&map.pairs()[k], transposed);
+                let xs = rows_view(x, c_x, &gather[lo..hi], x_buf);
+                let dys = rows_view(dy, c_dy, &scatter[lo..hi], dy_buf);
+                let xs_t = MatRef { data: xs.data, row_stride: 1, col_stride: c_x };
+                let mut part = vec![T::ZERO; w_len];
+                matmul(c_x, c_dy, hi - lo, &mut part, c_dy, false, xs_t, dys);
+                part
+            },
+        )
+        .collect();
+    let mut dw = vec![T::ZERO; map.num_offsets() * w_len];
+    if w_len == 0 {
+        return dw;
+    }
+    dw.par_chunks_mut(w_len).enumerate().for_each(|(k, dw_k)| {
+        // Tasks are in offset order, so summing in task order is a fixed order per offset.
+        for (_, part) in tasks.iter().zip(&partials).filter(|((tk, _, _), _)| *tk == k) {
+            for (d, &p) in dw_k.iter_mut().zip(part) {
+                *d += p;
+            }
+        }
+    });
+    dw
+}
