@@ -18,7 +18,7 @@ fn reduce_rows<T: Scalar>(
     width: usize,
     f: impl Fn(usize, &mut [f64]) + Sync,
 ) -> Vec<f64> {
-    let n = if c == 0 { 0 } else { data.len() / c };
+    let n = data.len().checked_div(c).unwrap_or(0);
     let blocks: Vec<Vec<f64>> = (0..n.div_ceil(ROWS_PER_BLOCK))
         .into_par_iter()
         .map(|b| {
@@ -40,7 +40,7 @@ fn reduce_rows<T: Scalar>(
 
 /// Per-channel mean and biased variance (two passes, for accuracy).
 pub(crate) fn mean_var<T: Scalar>(x: &[T], c: usize) -> (Vec<f64>, Vec<f64>) {
-    let n = if c == 0 { 0 } else { x.len() / c };
+    let n = x.len().checked_div(c).unwrap_or(0);
     let inv_n = 1.0 / n.max(1) as f64;
     let sums = reduce_rows(x, c, 1, |row, acc| {
         for (a, v) in acc.iter_mut().zip(&x[row * c..(row + 1) * c]) {
@@ -100,7 +100,7 @@ pub(crate) fn grad_sums<T: Scalar>(
     c: usize,
     norm: &Normalization<'_>,
 ) -> Vec<f64> {
-    let acc = reduce_rows(x, c, 2, |row, acc| {
+    reduce_rows(x, c, 2, |row, acc| {
         let r = row * c..(row + 1) * c;
         let (sum_g, sum_gx) = acc.split_at_mut(c);
         for (ch, ((&xv, &yv), &g)) in x[r.clone()].iter().zip(&y[r.clone()]).zip(&dy[r]).enumerate()
@@ -112,8 +112,7 @@ pub(crate) fn grad_sums<T: Scalar>(
             sum_g[ch] += g;
             sum_gx[ch] += g * (xv.to_f64() - norm.mean[ch]) * norm.inv_std[ch];
         }
-    });
-    acc
+    })
 }
 
 /// `dx = γ · inv_std · (g − mean_g − x̂ · mean_gx̂)` for batch statistics, or
@@ -127,7 +126,7 @@ pub(crate) fn grad_input<T: Scalar>(
     gamma: &[f64],
     sums: Option<&[f64]>,
 ) -> Vec<T> {
-    let n = if c == 0 { 0 } else { x.len() / c };
+    let n = x.len().checked_div(c).unwrap_or(0);
     let inv_n = 1.0 / n.max(1) as f64;
     let k: Vec<f64> = gamma.iter().zip(norm.inv_std).map(|(g, s)| g * s).collect();
     let (mean_g, mean_gx) = match sums {

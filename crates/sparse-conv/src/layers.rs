@@ -116,7 +116,7 @@ pub fn plan_conv(x: &SparseTensor, config: SparseConvConfig) -> Result<ConvPlan>
             out_stride: cell,
         });
     }
-    if ts % stride != 0 {
+    if !ts.is_multiple_of(stride) {
         return Err(unsupported(format!(
             "transposed stride {stride} does not divide tensor stride {ts}"
         )));

@@ -40,6 +40,7 @@
 
 pub mod batch_norm;
 mod batch_norm_cpu;
+pub mod bench;
 pub mod conv;
 mod conv_cpu;
 pub mod conv_slow;

@@ -135,6 +135,56 @@ pub(crate) fn matmul<T: Scalar>(
     }
 }
 
+/// `dst[m × n] = lhs[m × k] · rhs[k × n]`, all row-major and contiguous, on `threads`
+/// threads of the current rayon pool: the dense-GEMM ceiling the benchmark compares with.
+///
+/// # Panics
+/// If a slice is shorter than its matrix.
+pub(crate) fn dense_matmul_f32(
+    m: usize,
+    n: usize,
+    k: usize,
+    dst: &mut [f32],
+    lhs: &[f32],
+    rhs: &[f32],
+    threads: usize,
+) {
+    assert!(
+        dst.len() >= m * n && lhs.len() >= m * k && rhs.len() >= k * n,
+        "dense_matmul_f32 sizes"
+    );
+    if m == 0 || n == 0 || k == 0 {
+        return;
+    }
+    let parallelism =
+        if threads > 1 { gemm::Parallelism::Rayon(threads) } else { gemm::Parallelism::None };
+    // SAFETY: the assert proves every row-major index (r·cols + c) of the three contiguous
+    // matrices lies inside its slice; `dst` is a unique borrow, so nothing aliases it.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            false,
+            lhs.as_ptr(),
+            1,
+            k as isize,
+            rhs.as_ptr(),
+            1,
+            n as isize,
+            0.0,
+            1.0,
+            false,
+            false,
+            false,
+            parallelism,
+        );
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

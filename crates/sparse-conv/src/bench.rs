@@ -1,0 +1,215 @@
+//! The sparse-convolution benchmark behind `cargo xtask bench sparse-conv`.
+//!
+//! [`run`] times, on a dedicated rayon pool of the requested size, the kernel-map build and
+//! the forward and forward+backward passes of a 3×3×3 submanifold convolution for each
+//! (scene, channel count), plus a dense-GEMM ceiling on the same pool. The report
+//! serialises to the JSON keys the peer scripts under `bench/peers/` print. Scenes are voxel
+//! lists, so file IO (the 3DMatch fragment) stays with the caller.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use candle_core::{Device, Tensor, Var};
+use rand::{Rng as _, SeedableRng as _};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::conv::{ConvDirection, sparse_conv};
+use crate::coords::{CoordSet, VoxelCoord};
+use crate::error::{Error, Result};
+use crate::kernel_map::KernelMap;
+use crate::matmul::dense_matmul_f32;
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct BenchConfig {
+    /// Size of the rayon pool every case runs on.
+    pub threads: usize,
+    /// `c_in = c_out` of each case (the issue asks for 32, 64 and 128).
+    pub channels: Vec<usize>,
+    /// Timed repetitions per measurement; the median is reported.
+    pub repeats: usize,
+    /// Named voxel sets (for example `synthetic_indoor_2.5cm` and a 3DMatch fragment).
+    pub scenes: Vec<(String, Vec<VoxelCoord>)>,
+}
+
+/// One (scene, channels) measurement. Times are medians in milliseconds.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchCase {
+    /// Scene name.
+    pub scene: String,
+    /// Number of voxels.
+    pub voxels: usize,
+    /// Kernel-map pairs of the 3×3×3 submanifold map.
+    pub pairs: usize,
+    /// Input channels.
+    pub cin: usize,
+    /// Output channels.
+    pub cout: usize,
+    /// Forward pass.
+    pub fwd_ms: f64,
+    /// Forward pass plus backward pass (data and weight gradients).
+    pub fwd_bwd_ms: f64,
+    /// Kernel-map construction (sorted keys to rulebook).
+    pub kmap_ms: f64,
+    /// `2 · pairs · cin · cout / fwd time`.
+    pub gflops_fwd: f64,
+    /// `gflops_fwd / dense_gemm_gflops`.
+    pub frac_of_dense_gemm: f64,
+    /// Dense `voxels × cin × cout` GEMM on the same pool: the same FLOPs without the
+    /// gather/scatter, a tighter ceiling than the square product.
+    pub dense_skinny_gflops: f64,
+}
+
+/// The whole run.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchReport {
+    /// Engine name.
+    pub engine: String,
+    /// Pool size.
+    pub threads: usize,
+    /// A 2048³ f32 GEMM (gemm crate, the kernels candle uses) on the same pool.
+    pub dense_gemm_gflops: f64,
+    /// One entry per (scene, channels).
+    pub cases: Vec<BenchCase>,
+}
+
+fn median_ms(repeats: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
+    f()?; // warm-up: page faults, gemm's packing buffers
+    let mut times = Vec::with_capacity(repeats.max(1));
+    for _ in 0..repeats.max(1) {
+        let t = Instant::now();
+        f()?;
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    times.sort_by(f64::total_cmp);
+    Ok(times[times.len() / 2])
+}
+
+fn gemm_gflops(m: usize, n: usize, k: usize, threads: usize, repeats: usize) -> Result<f64> {
+    let lhs = vec![0.5f32; m * k];
+    let rhs = vec![0.25f32; k * n];
+    let mut dst = vec![0.0f32; m * n];
+    let ms = median_ms(repeats, || {
+        dense_matmul_f32(m, n, k, &mut dst, &lhs, &rhs, threads);
+        Ok(())
+    })?;
+    Ok(2.0 * (m * n * k) as f64 / (ms * 1e6))
+}
+
+/// Runs every case of `config`.
+///
+/// # Errors
+/// [`Error::Unsupported`] if the pool cannot be built; coordinate errors for invalid scenes.
+pub fn run(config: &BenchConfig) -> Result<BenchReport> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(config.threads.max(1))
+        .build()
+        .map_err(|e| Error::Unsupported { op: "bench::run", detail: e.to_string() })?;
+    pool.install(|| {
+        let threads = config.threads.max(1);
+        let dense = gemm_gflops(2048, 2048, 2048, threads, config.repeats.min(3))?;
+        let mut cases = vec![];
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for (scene, voxels) in &config.scenes {
+            let (set, _) = CoordSet::from_coords(voxels)?;
+            let kmap_ms =
+                median_ms(config.repeats, || KernelMap::build(&set, &set, 3, 1).map(drop))?;
+            let map = Arc::new(KernelMap::build(&set, &set, 3, 1)?);
+            let n = set.len();
+            for &c in &config.channels {
+                let x_data: Vec<f32> = (0..n * c).map(|_| rng.random::<f32>() - 0.5).collect();
+                let w_data: Vec<f32> = (0..27 * c * c).map(|_| rng.random::<f32>() - 0.5).collect();
+                let x = Tensor::from_vec(x_data, (n, c), &Device::Cpu)?;
+                let w = Tensor::from_vec(w_data, (27, c, c), &Device::Cpu)?;
+                let fwd_ms = median_ms(config.repeats, || {
+                    sparse_conv(&x, &w, &map, ConvDirection::Forward).map(drop)
+                })?;
+                let (xv, wv) = (Var::from_tensor(&x)?, Var::from_tensor(&w)?);
+                let fwd_bwd_ms = median_ms(config.repeats, || {
+                    let y =
+                        sparse_conv(xv.as_tensor(), wv.as_tensor(), &map, ConvDirection::Forward)?;
+                    y.sum_all()?.backward()?;
+                    Ok(())
+                })?;
+                let pairs = map.num_pairs();
+                let gflops_fwd = 2.0 * (pairs * c * c) as f64 / (fwd_ms * 1e6);
+                cases.push(BenchCase {
+                    scene: scene.clone(),
+                    voxels: n,
+                    pairs,
+                    cin: c,
+                    cout: c,
+                    fwd_ms,
+                    fwd_bwd_ms,
+                    kmap_ms,
+                    gflops_fwd,
+                    frac_of_dense_gemm: gflops_fwd / dense,
+                    dense_skinny_gflops: gemm_gflops(n, c, c, threads, config.repeats)?,
+                });
+            }
+        }
+        Ok(BenchReport {
+            engine: "msreg-sparse-conv".into(),
+            threads,
+            dense_gemm_gflops: dense,
+            cases,
+        })
+    })
+}
+
+/// A synthetic indoor scene voxelised at `voxel_size_m`: the floor and two walls of a
+/// 4 m × 3 m × 2.5 m room and a few boxes, every surface one voxel thick with a random
+/// second layer (sensor noise) on a fraction `noise_layer` of its cells. Deterministic in
+/// `seed`. At 2.5 cm and `noise_layer = 0.25` this gives about 50k voxels and 13 pairs per
+/// voxel in a 3×3×3 submanifold map, like a real 3DMatch fragment.
+pub fn synthetic_indoor_scene(voxel_size_m: f64, noise_layer: f64, seed: u64) -> Vec<VoxelCoord> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let cells = |m: f64| (m / voxel_size_m).round() as i32;
+    let (lx, ly, lz) = (cells(4.0), cells(3.0), cells(2.5));
+    let mut set = std::collections::BTreeSet::new();
+    let surface = |set: &mut std::collections::BTreeSet<VoxelCoord>,
+                   c: [i32; 3],
+                   normal: usize,
+                   rng: &mut ChaCha8Rng| {
+        set.insert(VoxelCoord::new(0, c[0], c[1], c[2]));
+        if rng.random::<f64>() < noise_layer {
+            let mut d = c;
+            d[normal] += if rng.random::<bool>() { 1 } else { -1 };
+            set.insert(VoxelCoord::new(0, d[0], d[1], d[2]));
+        }
+    };
+    // Floor (z = 0) and the walls x = 0 and y = 0, centred on the origin.
+    let (ox, oy) = (-lx / 2, -ly / 2);
+    for a in 0..lx {
+        for b in 0..ly {
+            surface(&mut set, [ox + a, oy + b, 0], 2, &mut rng);
+        }
+    }
+    for a in 0..lx {
+        for h in 0..lz {
+            surface(&mut set, [ox + a, oy, h], 1, &mut rng);
+        }
+    }
+    for b in 0..ly {
+        for h in 0..lz {
+            surface(&mut set, [ox, oy + b, h], 0, &mut rng);
+        }
+    }
+    // Boxes on the floor: top and four sides.
+    for (bx, by, s, h) in [(0.5, 0.3, 0.5, 0.8), (-1.0, 0.6, 0.4, 0.45), (1.2, -0.8, 0.6, 0.7)] {
+        let (x0, y0, s, h) = (cells(bx), cells(by), cells(s), cells(h));
+        for a in 0..s {
+            for b in 0..s {
+                surface(&mut set, [x0 + a, y0 + b, h], 2, &mut rng);
+            }
+            for z in 0..h {
+                surface(&mut set, [x0 + a, y0, z], 1, &mut rng);
+                surface(&mut set, [x0 + a, y0 + s, z], 1, &mut rng);
+                surface(&mut set, [x0, y0 + a, z], 0, &mut rng);
+                surface(&mut set, [x0 + s, y0 + a, z], 0, &mut rng);
+            }
+        }
+    }
+    set.into_iter().collect()
+}
