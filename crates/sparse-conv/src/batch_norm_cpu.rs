@@ -143,12 +143,14 @@ pub(crate) fn grad_input<T: Scalar>(
     let chunk = ROWS_PER_BLOCK * c;
     dx.par_chunks_mut(chunk).enumerate().for_each(|(b, dxb)| {
         let base = b * chunk;
-        for (i, d) in dxb.iter_mut().enumerate() {
-            let ch = (base + i) % c;
-            let idx = base + i;
-            let g = if norm.relu && y[idx] <= T::ZERO { 0.0 } else { dy[idx].to_f64() };
-            let xhat = (x[idx].to_f64() - norm.mean[ch]) * norm.inv_std[ch];
-            *d = T::from_f64(k[ch] * (g - mean_g[ch] - xhat * mean_gx[ch]));
+        for (r, dxr) in dxb.chunks_exact_mut(c).enumerate() {
+            let row = base + r * c..base + (r + 1) * c;
+            let (xr, yr, dyr) = (&x[row.clone()], &y[row.clone()], &dy[row]);
+            for (ch, d) in dxr.iter_mut().enumerate() {
+                let g = if norm.relu && yr[ch] <= T::ZERO { 0.0 } else { dyr[ch].to_f64() };
+                let xhat = (xr[ch].to_f64() - norm.mean[ch]) * norm.inv_std[ch];
+                *d = T::from_f64(k[ch] * (g - mean_g[ch] - xhat * mean_gx[ch]));
+            }
         }
     });
     dx

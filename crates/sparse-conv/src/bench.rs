@@ -15,6 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::conv::{ConvDirection, sparse_conv};
+use crate::conv_cpu::{ConvDims, WeightLayout, gather_gemm_scatter, weight_grad};
 use crate::coords::{CoordSet, VoxelCoord};
 use crate::error::{Error, Result};
 use crate::kernel_map::KernelMap;
@@ -52,6 +53,10 @@ pub struct BenchCase {
     pub fwd_bwd_ms: f64,
     /// Kernel-map construction (sorted keys to rulebook).
     pub kmap_ms: f64,
+    /// The data-gradient kernel alone (part of `fwd_bwd_ms`).
+    pub bwd_data_ms: f64,
+    /// The weight-gradient kernel alone (part of `fwd_bwd_ms`).
+    pub bwd_weight_ms: f64,
     /// `2 · pairs · cin · cout / fwd time`.
     pub gflops_fwd: f64,
     /// `gflops_fwd / dense_gemm_gflops`.
@@ -132,6 +137,17 @@ pub fn run(config: &BenchConfig) -> Result<BenchReport> {
                     y.sum_all()?.backward()?;
                     Ok(())
                 })?;
+                let (xs, ws) =
+                    (x.flatten_all()?.to_vec1::<f32>()?, w.flatten_all()?.to_vec1::<f32>()?);
+                let dims = ConvDims { c_src: c, c_dst: c, n_dst: n };
+                let bwd_data_ms = median_ms(config.repeats, || {
+                    drop(gather_gemm_scatter(&map, true, &xs, &ws, WeightLayout::DstSrc, dims));
+                    Ok(())
+                })?;
+                let bwd_weight_ms = median_ms(config.repeats, || {
+                    drop(weight_grad(&map, false, &xs, c, &xs, c));
+                    Ok(())
+                })?;
                 let pairs = map.num_pairs();
                 let gflops_fwd = 2.0 * (pairs * c * c) as f64 / (fwd_ms * 1e6);
                 cases.push(BenchCase {
@@ -143,6 +159,8 @@ pub fn run(config: &BenchConfig) -> Result<BenchReport> {
                     fwd_ms,
                     fwd_bwd_ms,
                     kmap_ms,
+                    bwd_data_ms,
+                    bwd_weight_ms,
                     gflops_fwd,
                     frac_of_dense_gemm: gflops_fwd / dense,
                     dense_skinny_gflops: gemm_gflops(n, c, c, threads, config.repeats)?,
@@ -159,14 +177,14 @@ pub fn run(config: &BenchConfig) -> Result<BenchReport> {
 }
 
 /// A synthetic indoor scene voxelised at `voxel_size_m`: the floor and two walls of a
-/// 4 m × 3 m × 2.5 m room and a few boxes, every surface one voxel thick with a random
+/// 3.4 m × 2.6 m × 2.3 m room and a few boxes, every surface one voxel thick with a random
 /// second layer (sensor noise) on a fraction `noise_layer` of its cells. Deterministic in
 /// `seed`. At 2.5 cm and `noise_layer = 0.25` this gives about 50k voxels and 13 pairs per
 /// voxel in a 3×3×3 submanifold map, like a real 3DMatch fragment.
 pub fn synthetic_indoor_scene(voxel_size_m: f64, noise_layer: f64, seed: u64) -> Vec<VoxelCoord> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let cells = |m: f64| (m / voxel_size_m).round() as i32;
-    let (lx, ly, lz) = (cells(4.0), cells(3.0), cells(2.5));
+    let (lx, ly, lz) = (cells(3.4), cells(2.6), cells(2.3));
     let mut set = std::collections::BTreeSet::new();
     let surface = |set: &mut std::collections::BTreeSet<VoxelCoord>,
                    c: [i32; 3],
@@ -212,4 +230,16 @@ pub fn synthetic_indoor_scene(voxel_size_m: f64, noise_layer: f64, seed: u64) ->
         }
     }
     set.into_iter().collect()
+}
+
+/// The voxel file the peer scripts read (`bench/peers/*.py --voxels`): one voxel per line,
+/// `batch x y z`, so both sides of a run use the very same set.
+pub fn voxels_to_text(voxels: &[VoxelCoord]) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::with_capacity(voxels.len() * 16);
+    for v in voxels {
+        // Writing to a String cannot fail.
+        let _ = writeln!(s, "{} {} {} {}", v.batch, v.x, v.y, v.z);
+    }
+    s
 }

@@ -76,6 +76,36 @@ pub fn sparse_conv(
     Ok(features.contiguous()?.apply_op2(&weight.contiguous()?, op)?)
 }
 
+/// The data gradient of [`sparse_conv`]: `grad_out (n_dst × c_out)` and the weight give
+/// `grad_features (n_src × c_in)`. No autograd (this is what the backward pass runs).
+///
+/// # Errors
+/// [`Error::Candle`] on shape, dtype or layout mismatches.
+pub fn sparse_conv_data_grad(
+    grad_out: &Tensor,
+    weight: &Tensor,
+    map: &Arc<KernelMap>,
+    direction: ConvDirection,
+) -> Result<Tensor> {
+    let op = SparseConvDataGradOp { map: Arc::clone(map), direction };
+    Ok(grad_out.contiguous()?.apply_op2_no_bwd(&weight.contiguous()?, &op)?)
+}
+
+/// The weight gradient of [`sparse_conv`]: `features (n_src × c_in)` and
+/// `grad_out (n_dst × c_out)` give `(offsets × c_in × c_out)`. No autograd.
+///
+/// # Errors
+/// [`Error::Candle`] on shape, dtype or layout mismatches.
+pub fn sparse_conv_weight_grad(
+    features: &Tensor,
+    grad_out: &Tensor,
+    map: &Arc<KernelMap>,
+    direction: ConvDirection,
+) -> Result<Tensor> {
+    let op = SparseConvWeightGradOp { map: Arc::clone(map), direction };
+    Ok(features.contiguous()?.apply_op2_no_bwd(&grad_out.contiguous()?, &op)?)
+}
+
 /// The forward op: `(features, weight) → out`. Its backward calls
 /// [`SparseConvDataGradOp`] and [`SparseConvWeightGradOp`].
 #[derive(Debug, Clone)]

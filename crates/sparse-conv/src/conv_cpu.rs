@@ -9,14 +9,15 @@ use rayon::prelude::*;
 
 use crate::kernel_map::{KernelMap, OffsetPairs};
 use crate::matmul::{MatRef, Scalar, matmul};
+use crate::simd::scatter_add_rows;
 
 /// Destination rows per rayon task. Large enough that each per-offset GEMM has a few
 /// hundred rows, small enough to balance 2 threads on ~20k voxels and keep a block's output
 /// (rows × 128 channels) in L2.
-const ROWS_PER_BLOCK: usize = 512;
+const ROWS_PER_BLOCK: usize = 256;
 
 /// Pairs per partial product of the weight gradient.
-const PAIRS_PER_WEIGHT_CHUNK: usize = 8192;
+const PAIRS_PER_WEIGHT_CHUNK: usize = 1024;
 
 /// Which side of the pairs is read (gathered) and which is written (scattered).
 fn roles(p: &OffsetPairs, transposed: bool) -> (&[u32], &[u32]) {
@@ -93,7 +94,8 @@ pub(crate) fn gather_gemm_scatter<T: Scalar>(
     }
     let w_len = c_src * c_dst;
     dst.par_chunks_mut(ROWS_PER_BLOCK * c_dst).enumerate().for_each_init(
-        || (Vec::new(), Vec::new()),
+        // The product buffer never needs more than one block of rows: no per-offset resize.
+        || (Vec::new(), vec![T::ZERO; ROWS_PER_BLOCK * c_dst]),
         |(gather_buf, product_buf), (block, dst_block)| {
             let row0 = block * ROWS_PER_BLOCK;
             let row1 = row0 + dst_block.len() / c_dst;
@@ -117,16 +119,9 @@ pub(crate) fn gather_gemm_scatter<T: Scalar>(
                     let r0 = scatter[0] as usize - row0;
                     matmul(m, c_dst, c_src, &mut dst_block[r0 * c_dst..], c_dst, true, lhs, w_k);
                 } else {
-                    product_buf.resize(m * c_dst, T::ZERO);
-                    matmul(m, c_dst, c_src, product_buf, c_dst, false, lhs, w_k);
-                    for (j, &r) in scatter.iter().enumerate() {
-                        let r = r as usize - row0;
-                        let out = &mut dst_block[r * c_dst..(r + 1) * c_dst];
-                        let prod = &product_buf[j * c_dst..(j + 1) * c_dst];
-                        for (o, &p) in out.iter_mut().zip(prod) {
-                            *o += p;
-                        }
-                    }
+                    let product = &mut product_buf[..m * c_dst];
+                    matmul(m, c_dst, c_src, product, c_dst, false, lhs, w_k);
+                    scatter_add_rows(dst_block, product, scatter, row0, c_dst);
                 }
             }
         },

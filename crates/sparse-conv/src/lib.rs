@@ -49,10 +49,11 @@ pub mod error;
 pub mod kernel_map;
 pub mod layers;
 mod matmul;
+mod simd;
 pub mod tensor;
 
 pub use batch_norm::{StatsSource, batch_norm_relu, batch_norm_relu_slow, batch_stats};
-pub use conv::{ConvDirection, sparse_conv};
+pub use conv::{ConvDirection, sparse_conv, sparse_conv_data_grad, sparse_conv_weight_grad};
 pub use conv_slow::sparse_conv_slow;
 pub use coords::{CoordSet, VoxelCoord};
 pub use error::{Error, Result};

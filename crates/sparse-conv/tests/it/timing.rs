@@ -30,3 +30,36 @@ fn timing_64_channels_synthetic_scene() {
         }
     }
 }
+
+/// `MSREG_PROFILE=fwd|data|weight`: runs one pass 40 times on one thread, for `perf record`.
+/// Without the variable it runs the pass once on a tiny scene.
+#[test]
+fn profile_one_pass() {
+    use std::sync::Arc;
+
+    use candle_core::{Device, Tensor};
+    use msreg_sparse_conv::{
+        ConvDirection, CoordSet, KernelMap, sparse_conv, sparse_conv_data_grad,
+        sparse_conv_weight_grad,
+    };
+    let which = std::env::var("MSREG_PROFILE").ok();
+    let (scene, loops) = match which {
+        Some(_) => (synthetic_indoor_scene(0.025, 0.25, 1), 40),
+        None => (synthetic_indoor_scene(0.2, 0.25, 1), 1),
+    };
+    let (set, _) = CoordSet::from_coords(&scene).unwrap();
+    let map = Arc::new(KernelMap::build(&set, &set, 3, 1).unwrap());
+    let x = Tensor::ones((set.len(), 64), candle_core::DType::F32, &Device::Cpu).unwrap();
+    let w = Tensor::ones((27, 64, 64), candle_core::DType::F32, &Device::Cpu).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    pool.install(|| {
+        for _ in 0..loops {
+            let out = match which.as_deref() {
+                Some("data") => sparse_conv_data_grad(&x, &w, &map, ConvDirection::Forward),
+                Some("weight") => sparse_conv_weight_grad(&x, &x, &map, ConvDirection::Forward),
+                _ => sparse_conv(&x, &w, &map, ConvDirection::Forward),
+            };
+            assert!(out.unwrap().dims()[0] > 0);
+        }
+    });
+}
