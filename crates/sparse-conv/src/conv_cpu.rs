@@ -9,7 +9,7 @@ use rayon::prelude::*;
 
 use crate::kernel_map::{KernelMap, OffsetPairs};
 use crate::matmul::{MatRef, Scalar, matmul};
-use crate::simd::scatter_add_rows;
+use crate::simd::{gather_rows, scatter_add_rows};
 
 /// Destination rows per rayon task. Large enough that each per-offset GEMM has a few
 /// hundred rows, small enough to balance 2 threads on ~20k voxels and keep a block's output
@@ -32,13 +32,12 @@ fn is_contiguous_run(rows: &[u32]) -> bool {
 }
 
 /// Copies rows `rows` of the row-major `src` (`cols` wide) into `buf`.
-fn gather_rows<T: Scalar>(src: &[T], cols: usize, rows: &[u32], buf: &mut Vec<T>) {
-    buf.clear();
-    buf.reserve(rows.len() * cols);
-    for &r in rows {
-        let r = r as usize;
-        buf.extend_from_slice(&src[r * cols..(r + 1) * cols]);
+fn gather_into<T: Scalar>(src: &[T], cols: usize, rows: &[u32], buf: &mut Vec<T>) {
+    // Reused buffers only grow, so this zero-fills at most once per size.
+    if buf.len() < rows.len() * cols {
+        buf.resize(rows.len() * cols, T::ZERO);
     }
+    gather_rows(buf, src, rows, cols);
 }
 
 /// A row-major view of `rows` of `src`, copying only when they are not one contiguous run.
@@ -52,8 +51,8 @@ fn rows_view<'a, T: Scalar>(
         let r0 = rows[0] as usize;
         MatRef::row_major(&src[r0 * cols..(r0 + rows.len()) * cols], cols)
     } else {
-        gather_rows(src, cols, rows, buf);
-        MatRef::row_major(buf.as_slice(), cols)
+        gather_into(src, cols, rows, buf);
+        MatRef::row_major(&buf[..rows.len() * cols], cols)
     }
 }
 

@@ -137,7 +137,7 @@ fn run_child(threads: &str) -> (bool, String) {
 
 /// Regression guard for the feasibility study's "wrong, run-to-run different element-wise
 /// results at 50k × 64 / 128 with several threads". On candle 0.11.1 here this passes at 1
-/// and 2 threads (see docs/sparse-conv-findings.md); if a candle upgrade brings the bug
+/// and 2 threads (see docs/sparse-conv.md); if a candle upgrade brings the bug
 /// back, this fails and our code must keep the heavy element-wise work in our own kernels
 /// (it already does: conv and BatchNorm never call candle's element-wise path).
 #[test]
@@ -155,7 +155,7 @@ fn candle_parallel_elementwise_agrees_with_a_plain_loop_at_1_and_2_threads() {
 /// (which overwrites), so (a) it fails outright when `src` is smaller than `init`, and
 /// (b) with equal shapes it zeroes the init gradient where `src` was added. `index_add`
 /// (what our slow reference uses) is right. If this test starts failing, candle fixed it:
-/// update docs/sparse-conv-findings.md.
+/// update docs/sparse-conv.md.
 #[test]
 fn scatter_add_backward_on_candle_0_11_is_wrong_and_index_add_is_right() {
     let dev = Device::Cpu;

@@ -63,3 +63,64 @@ fn profile_one_pass() {
         }
     });
 }
+
+/// Fused BatchNorm+ReLU against candle-nn's training-mode `BatchNorm` + `relu`, forward and
+/// backward at 51k × 128 (`MSREG_TIMING=1`, release); a small size otherwise. Both must give
+/// the same output.
+#[test]
+fn batch_norm_timing_fused_vs_candle_nn() {
+    use std::time::Instant;
+
+    use candle_core::{DType, Device, Tensor, Var};
+    use candle_nn::ModuleT as _;
+    use msreg_sparse_conv::{StatsSource, batch_norm_relu, batch_stats};
+
+    let timed = std::env::var_os("MSREG_TIMING").is_some();
+    let (n, c) = if timed { (51_000, 128) } else { (500, 16) };
+    let dev = Device::Cpu;
+    let x = Var::from_tensor(&Tensor::randn(0.5f32, 2.0, (n, c), &dev).unwrap()).unwrap();
+    let vm = candle_nn::VarMap::new();
+    let vb = candle_nn::VarBuilder::from_varmap(&vm, DType::F32, &dev);
+    let bn = candle_nn::batch_norm(c, candle_nn::BatchNormConfig::default(), vb).unwrap();
+    let gamma = Var::ones(c, DType::F32, &dev).unwrap();
+    let beta = Var::zeros(c, DType::F32, &dev).unwrap();
+    let reps = if timed { 5 } else { 1 };
+    let time = |f: &dyn Fn() -> Tensor| {
+        let mut best = f64::MAX;
+        let mut y = f();
+        for _ in 0..reps {
+            let t = Instant::now();
+            y = f();
+            best = best.min(t.elapsed().as_secs_f64() * 1e3);
+        }
+        (best, y)
+    };
+    let (fused_ms, y_fused) = time(&|| {
+        let (mean, var) = batch_stats(x.as_tensor()).unwrap();
+        let y = batch_norm_relu(
+            x.as_tensor(),
+            gamma.as_tensor(),
+            beta.as_tensor(),
+            (&mean, &var),
+            1e-5,
+            true,
+            StatsSource::Batch,
+        )
+        .unwrap();
+        y.sum_all().unwrap().backward().unwrap();
+        y
+    });
+    let (candle_ms, y_candle) = time(&|| {
+        let y = bn.forward_t(x.as_tensor(), true).unwrap().relu().unwrap();
+        y.sum_all().unwrap().backward().unwrap();
+        y
+    });
+    let d =
+        crate::common::rel_diff(&crate::common::flat(&y_fused), &crate::common::flat(&y_candle));
+    assert!(d < 1e-4, "fused and candle-nn BatchNorm differ by {d:e}");
+    if timed {
+        println!(
+            "batch_norm {n}x{c} fwd+bwd best of {reps}: fused {fused_ms:.1} ms, candle-nn {candle_ms:.1} ms"
+        );
+    }
+}
