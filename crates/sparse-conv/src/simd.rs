@@ -34,9 +34,8 @@ fn gather_plain<T: Scalar>(dst: &mut [T], src: &[T], rows: &[u32], c: usize) {
         let mut dp = d.chunks_exact_mut(PIECE);
         let mut sp = s.chunks_exact(PIECE);
         for (dd, ss) in (&mut dp).zip(&mut sp) {
-            for i in 0..PIECE {
-                dd[i] = ss[i];
-            }
+            // A constant-length copy: inlined as vector moves, not a memcpy call.
+            dd.copy_from_slice(ss);
         }
         for (dd, ss) in dp.into_remainder().iter_mut().zip(sp.remainder()) {
             *dd = *ss;
