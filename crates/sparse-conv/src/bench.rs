@@ -14,8 +14,7 @@ use rand::{Rng as _, SeedableRng as _};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::conv::{ConvDirection, sparse_conv};
-use crate::conv_cpu::{ConvDims, WeightLayout, gather_gemm_scatter, weight_grad};
+use crate::conv::{ConvDirection, sparse_conv, sparse_conv_data_grad, sparse_conv_weight_grad};
 use crate::coords::{CoordSet, VoxelCoord};
 use crate::error::{Error, Result};
 use crate::kernel_map::KernelMap;
@@ -137,16 +136,11 @@ pub fn run(config: &BenchConfig) -> Result<BenchReport> {
                     y.sum_all()?.backward()?;
                     Ok(())
                 })?;
-                let (xs, ws) =
-                    (x.flatten_all()?.to_vec1::<f32>()?, w.flatten_all()?.to_vec1::<f32>()?);
-                let dims = ConvDims { c_src: c, c_dst: c, n_dst: n };
                 let bwd_data_ms = median_ms(config.repeats, || {
-                    drop(gather_gemm_scatter(&map, true, &xs, &ws, WeightLayout::DstSrc, dims));
-                    Ok(())
+                    sparse_conv_data_grad(&x, &w, &map, ConvDirection::Forward).map(drop)
                 })?;
                 let bwd_weight_ms = median_ms(config.repeats, || {
-                    drop(weight_grad(&map, false, &xs, c, &xs, c));
-                    Ok(())
+                    sparse_conv_weight_grad(&x, &x, &map, ConvDirection::Forward).map(drop)
                 })?;
                 let pairs = map.num_pairs();
                 let gflops_fwd = 2.0 * (pairs * c * c) as f64 / (fwd_ms * 1e6);

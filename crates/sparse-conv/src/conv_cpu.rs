@@ -56,15 +56,6 @@ fn rows_view<'a, T: Scalar>(
     }
 }
 
-/// How the weight tensor `(offsets, a, b)` is read for one offset.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum WeightLayout {
-    /// Stored `(offsets, c_src, c_dst)`: used as is.
-    SrcDst,
-    /// Stored `(offsets, c_dst, c_src)`: used transposed (the data gradient).
-    DstSrc,
-}
-
 /// Sizes of one gather-GEMM-scatter.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct ConvDims {
@@ -76,14 +67,13 @@ pub(crate) struct ConvDims {
     pub(crate) n_dst: usize,
 }
 
-/// `dst[o] = Σ_k Σ_{(s, o) ∈ pairs_k} src[s] · W_k`, with the pair sides chosen by
-/// `transposed` (see [`KernelMap`]). Returns the row-major `n_dst × c_dst` result.
+/// `dst[o] = Σ_k Σ_{(s, o) ∈ pairs_k} src[s] · W_k`, with `W` stored `(offsets, c_src, c_dst)`
+/// and the pair sides chosen by `transposed` (see [`KernelMap`]). Returns the row-major `n_dst × c_dst` result.
 pub(crate) fn gather_gemm_scatter<T: Scalar>(
     map: &KernelMap,
     transposed: bool,
     src: &[T],
     weight: &[T],
-    layout: WeightLayout,
     dims: ConvDims,
 ) -> Vec<T> {
     let ConvDims { c_src, c_dst, n_dst } = dims;
@@ -107,11 +97,7 @@ pub(crate) fn gather_gemm_scatter<T: Scalar>(
                 }
                 let (gather, scatter) = (&gather[lo..hi], &scatter[lo..hi]);
                 let m = hi - lo;
-                let w_k = &weight[k * w_len..(k + 1) * w_len];
-                let w_k = match layout {
-                    WeightLayout::SrcDst => MatRef::row_major(w_k, c_dst),
-                    WeightLayout::DstSrc => MatRef::row_major_transposed(w_k, c_src),
-                };
+                let w_k = MatRef::row_major(&weight[k * w_len..(k + 1) * w_len], c_dst);
                 let lhs = rows_view(src, c_src, gather, gather_buf);
                 if is_contiguous_run(scatter) {
                     // The centre offset of a submanifold map is the identity: accumulate in place.
@@ -154,7 +140,7 @@ pub(crate) fn weight_grad<T: Scalar>(
                 let (gather, scatter) = roles(&map.pairs()[k], transposed);
                 let xs = rows_view(x, c_x, &gather[lo..hi], x_buf);
                 let dys = rows_view(dy, c_dy, &scatter[lo..hi], dy_buf);
-                let xs_t = MatRef { data: xs.data, row_stride: 1, col_stride: c_x };
+                let xs_t = MatRef::row_major_transposed(xs.data, c_x);
                 let mut part = vec![T::ZERO; w_len];
                 matmul(c_x, c_dy, hi - lo, &mut part, c_dy, false, xs_t, dys);
                 part

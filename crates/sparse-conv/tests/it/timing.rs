@@ -31,13 +31,13 @@ fn timing_64_channels_synthetic_scene() {
     }
 }
 
-/// `MSREG_PROFILE=fwd|data|weight`: runs one pass 40 times on one thread, for `perf record`.
+/// `MSREG_PROFILE=fwd|data|weight|fwdbwd`: runs one pass 40 times on one thread, for `perf record`.
 /// Without the variable it runs the pass once on a tiny scene.
 #[test]
 fn profile_one_pass() {
     use std::sync::Arc;
 
-    use candle_core::{Device, Tensor};
+    use candle_core::{Device, Tensor, Var};
     use msreg_sparse_conv::{
         ConvDirection, CoordSet, KernelMap, sparse_conv, sparse_conv_data_grad,
         sparse_conv_weight_grad,
@@ -57,6 +57,14 @@ fn profile_one_pass() {
             let out = match which.as_deref() {
                 Some("data") => sparse_conv_data_grad(&x, &w, &map, ConvDirection::Forward),
                 Some("weight") => sparse_conv_weight_grad(&x, &x, &map, ConvDirection::Forward),
+                Some("fwdbwd") => {
+                    let (xv, wv) = (Var::from_tensor(&x).unwrap(), Var::from_tensor(&w).unwrap());
+                    let y =
+                        sparse_conv(xv.as_tensor(), wv.as_tensor(), &map, ConvDirection::Forward);
+                    y.inspect(|y| {
+                        y.sum_all().unwrap().backward().unwrap();
+                    })
+                }
                 _ => sparse_conv(&x, &w, &map, ConvDirection::Forward),
             };
             assert!(out.unwrap().dims()[0] > 0);
