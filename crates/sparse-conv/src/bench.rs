@@ -237,3 +237,12 @@ pub fn voxels_to_text(voxels: &[VoxelCoord]) -> String {
     }
     s
 }
+
+/// Voxelises points (metres) at `voxel_size_m`: the distinct `floor(p / voxel_size_m)` cells,
+/// sorted, in batch 0 — how the benchmark turns a 3DMatch fragment into a voxel set.
+pub fn voxelize_points(points: &[[f32; 3]], voxel_size_m: f64) -> Vec<VoxelCoord> {
+    let cell = |v: f32| (f64::from(v) / voxel_size_m).floor() as i32;
+    let set: std::collections::BTreeSet<VoxelCoord> =
+        points.iter().map(|p| VoxelCoord::new(0, cell(p[0]), cell(p[1]), cell(p[2]))).collect();
+    set.into_iter().collect()
+}

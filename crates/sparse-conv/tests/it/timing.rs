@@ -1,34 +1,99 @@
-//! A short timing of the 64 → 64 submanifold case on the synthetic ~50k-voxel scene at 1 and
-//! 2 threads, printed as the benchmark's JSON. Set `MSREG_TIMING=1` and run in release:
-//! `MSREG_TIMING=1 cargo test --release -p msreg-sparse-conv --test it timing -- --nocapture`.
-//! Without the variable only a tiny smoke run checks the report's shape.
+//! Short timings in release, opt-in through environment variables (STYLE: heavy suites are
+//! gated, not ignored):
+//! `MSREG_TIMING=1 cargo test --release -p msreg-sparse-conv --test it timing -- --nocapture --test-threads=1`.
+//! Without the variables only tiny smoke runs check the reports' shape.
 
-use msreg_sparse_conv::bench::{BenchConfig, run, synthetic_indoor_scene};
+use msreg_sparse_conv::bench::{BenchConfig, run, synthetic_indoor_scene, voxelize_points};
 
+/// The xyz of a binary little-endian PLY whose vertices are exactly `float x, y, z` (the
+/// 3DMatch fragments); `None` if the file is absent or has another layout.
+fn read_xyz_ply(path: &std::path::Path) -> Option<Vec<[f32; 3]>> {
+    let bytes = std::fs::read(path).ok()?;
+    let end = bytes.windows(11).position(|w| w == b"end_header\n")? + 11;
+    let header = std::str::from_utf8(&bytes[..end]).ok()?;
+    let want = [
+        "format binary_little_endian 1.0",
+        "property float x",
+        "property float y",
+        "property float z",
+    ];
+    let props = header.lines().filter(|l| l.starts_with("property")).count();
+    if !want.iter().all(|w| header.contains(w)) || props != 3 {
+        return None;
+    }
+    let n: usize =
+        header.lines().find_map(|l| l.strip_prefix("element vertex "))?.trim().parse().ok()?;
+    let body = bytes.get(end..end + 12 * n)?;
+    let f = |b: &[u8]| f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+    Some(body.chunks_exact(12).map(|p| [f(&p[0..4]), f(&p[4..8]), f(&p[8..12])]).collect())
+}
+
+/// `MSREG_TIMING=1`: 64 → 64 on the synthetic scene; `MSREG_TIMING=full`: 32, 64 and 128
+/// channels on the synthetic scene and on 3DMatch `7-scenes-redkitchen/cloud_bin_0` (2.5 cm),
+/// each at 1 and 2 threads, printed as the benchmark's JSON (run in release, alone).
 #[test]
-fn timing_64_channels_synthetic_scene() {
-    let timed = std::env::var_os("MSREG_TIMING").is_some();
-    let scene = if timed {
+fn timing_sparse_conv_cases() {
+    let mode = std::env::var("MSREG_TIMING").ok();
+    let timed = mode.is_some();
+    let full = mode.as_deref() == Some("full");
+    let synthetic = if timed {
         synthetic_indoor_scene(0.025, 0.25, 1)
     } else {
         synthetic_indoor_scene(0.2, 0.25, 1)
     };
+    let mut scenes = vec![("synthetic_indoor_2.5cm".to_string(), synthetic)];
+    if full {
+        let ply = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../../shared/data/3dmatch/7-scenes-redkitchen/cloud_bin_0.ply");
+        if let Some(points) = read_xyz_ply(&ply) {
+            scenes.push(("3dmatch_redkitchen_bin0_2.5cm".into(), voxelize_points(&points, 0.025)));
+        }
+    }
+    let channels = if full { vec![32, 64, 128] } else { vec![64] };
     for threads in [1, 2] {
         let config = BenchConfig {
             threads,
-            channels: vec![64],
-            repeats: if timed { 7 } else { 1 },
-            scenes: vec![("synthetic_indoor".into(), scene.clone())],
+            channels: channels.clone(),
+            repeats: if timed { 5 } else { 1 },
+            scenes: scenes.clone(),
         };
         let report = run(&config).unwrap();
-        assert_eq!(report.cases.len(), 1);
-        let case = &report.cases[0];
-        assert_eq!(case.voxels, scene.len());
-        assert!(case.pairs >= case.voxels && case.fwd_ms > 0.0 && case.gflops_fwd > 0.0);
+        assert_eq!(report.cases.len(), scenes.len() * channels.len());
+        for (case, (_, voxels)) in
+            report.cases.iter().zip(scenes.iter().flat_map(|s| channels.iter().map(move |_| s)))
+        {
+            assert_eq!(case.voxels, voxels.len());
+            assert!(case.pairs >= case.voxels && case.fwd_ms > 0.0 && case.gflops_fwd > 0.0);
+        }
         if timed {
             println!("{}", serde_json::to_string(&report).unwrap());
         }
     }
+}
+
+#[test]
+fn ply_reader_and_voxeliser_on_a_tiny_file() {
+    let dir = std::env::temp_dir().join(format!("msreg-sc-ply-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("t.ply");
+    let mut bytes = b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n".to_vec();
+    for v in [0.01f32, 0.02, -0.01, 0.012, 0.03, -0.001, 0.06, 0.0, 0.0] {
+        bytes.extend_from_slice(&v.to_le_bytes());
+    }
+    std::fs::write(&path, bytes).unwrap();
+    let pts = read_xyz_ply(&path).unwrap();
+    assert_eq!(pts.len(), 3);
+    let vox = voxelize_points(&pts, 0.025);
+    use msreg_sparse_conv::VoxelCoord;
+    assert_eq!(
+        vox,
+        vec![
+            VoxelCoord::new(0, 0, 0, -1),
+            VoxelCoord::new(0, 0, 1, -1),
+            VoxelCoord::new(0, 2, 0, 0)
+        ]
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// `MSREG_PROFILE=fwd|data|weight|fwdbwd`: runs one pass 40 times on one thread, for `perf record`.
