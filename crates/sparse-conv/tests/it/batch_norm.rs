@@ -166,3 +166,17 @@ fn training_on_fewer_than_two_voxels_is_an_error() {
     assert!(layer(2).forward_t(&x, true).is_err());
     assert!(layer(2).forward_t(&x, false).is_ok());
 }
+
+#[test]
+fn var_builder_constructor_uses_pytorch_names_and_initial_values() {
+    let vm = candle_nn::VarMap::new();
+    let vb = candle_nn::VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
+    let bn = msreg_sparse_conv::sparse_batch_norm(3, BatchNormConfig::pytorch(true), vb.pp("bn"))
+        .unwrap();
+    let mut names: Vec<String> = vm.data().lock().unwrap().keys().cloned().collect();
+    names.sort();
+    assert_eq!(names, ["bn.bias", "bn.running_mean", "bn.running_var", "bn.weight"]);
+    assert_eq!(flat(bn.running_var()), vec![1.0; 3]);
+    assert_eq!(flat(bn.running_mean()), vec![0.0; 3]);
+    assert!(bn.config().relu);
+}
