@@ -195,15 +195,22 @@ impl CustomOp2 for SparseConvOp {
         grad: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
         let grad = grad.contiguous()?;
-        let dx = grad.apply_op2_no_bwd(
-            w,
-            &SparseConvDataGradOp { map: Arc::clone(&self.map), direction: self.direction },
-        )?;
-        let dw = x.apply_op2_no_bwd(
-            &grad,
-            &SparseConvWeightGradOp { map: Arc::clone(&self.map), direction: self.direction },
-        )?;
-        Ok((Some(dx), Some(dw)))
+        // Skip the gradients nobody asked for: the network input's features and frozen
+        // weights are not tracked, and candle would only throw those gradients away.
+        let dx = if x.track_op() {
+            let op = SparseConvDataGradOp { map: Arc::clone(&self.map), direction: self.direction };
+            Some(grad.apply_op2_no_bwd(w, &op)?)
+        } else {
+            None
+        };
+        let dw = if w.track_op() {
+            let op =
+                SparseConvWeightGradOp { map: Arc::clone(&self.map), direction: self.direction };
+            Some(x.apply_op2_no_bwd(&grad, &op)?)
+        } else {
+            None
+        };
+        Ok((dx, dw))
     }
 }
 

@@ -399,3 +399,23 @@ fn layers_share_kernel_maps_through_the_input_cache() {
     assert_eq!(vm.all_vars().len(), 4);
     assert_eq!(vb.get((27, 2, 4), "a.kernel").unwrap().dims(), &[27, 2, 4]);
 }
+
+#[test]
+fn untracked_features_get_no_gradient_and_the_weight_still_does() {
+    let mut rng = rng(16);
+    let s = setup(&mut rng, (Kind::Submanifold, 3, 1), 4, 1, 2, DType::F64);
+    let w = Var::from_tensor(&random_tensor(&mut rng, &[27, 2, 3], DType::F64)).unwrap();
+    let y = sparse_conv(s.input.features(), w.as_tensor(), &s.plan.map, s.plan.direction).unwrap();
+    let g = y.sum_all().unwrap().backward().unwrap();
+    assert!(g.get(s.input.features()).is_none());
+    let slow = Var::from_tensor(w.as_tensor()).unwrap();
+    let ys = sparse_conv_slow(s.input.features(), slow.as_tensor(), &s.plan.map, s.plan.direction)
+        .unwrap();
+    let gs = ys.sum_all().unwrap().backward().unwrap();
+    assert_close(
+        &flat(g.get(w.as_tensor()).unwrap()),
+        &flat(gs.get(slow.as_tensor()).unwrap()),
+        1e-12,
+        "dW",
+    );
+}
