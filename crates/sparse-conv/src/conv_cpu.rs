@@ -16,8 +16,13 @@ use crate::simd::{gather_rows, scatter_add_rows};
 /// (rows × 128 channels) in L2.
 const ROWS_PER_BLOCK: usize = 256;
 
-/// Pairs per partial product of the weight gradient.
-const PAIRS_PER_WEIGHT_CHUNK: usize = 1024;
+/// Destination rows per block of the weight gradient: about 900 pairs per offset on surface
+/// data, enough for an efficient `c_in × c_out` GEMM over them.
+const ROWS_PER_WEIGHT_BLOCK: usize = 2048;
+
+/// Independent accumulators of the weight gradient: enough to balance a few threads, few
+/// enough that the accumulators (`lanes × offsets × c_in × c_out`) stay small.
+const WEIGHT_GRAD_LANES: usize = 8;
 
 /// Which side of the pairs is read (gathered) and which is written (scattered).
 fn roles(p: &OffsetPairs, transposed: bool) -> (&[u32], &[u32]) {
@@ -117,6 +122,12 @@ pub(crate) fn gather_gemm_scatter<T: Scalar>(
 /// `dW_k = Σ_{(s, d) ∈ pairs_k} x[s]ᵀ · dy[d]`, the weight gradient of
 /// [`gather_gemm_scatter`] with `src = x` and `dst`'s gradient `dy`. Returns
 /// `(offsets, c_x, c_dy)` row-major.
+///
+/// Walks destination-row blocks (all offsets of one block before the next), so the rows of
+/// `dy` and `x` a block touches stay in cache across its offsets instead of streaming both
+/// tensors once per offset. Blocks are split into a fixed number of lanes, each summing into
+/// its own accumulator; lanes are added in order, so the result does not depend on the
+/// thread count.
 pub(crate) fn weight_grad<T: Scalar>(
     map: &KernelMap,
     transposed: bool,
@@ -126,35 +137,44 @@ pub(crate) fn weight_grad<T: Scalar>(
     c_dy: usize,
 ) -> Vec<T> {
     let w_len = c_x * c_dy;
-    let mut tasks = Vec::new();
-    for (k, p) in map.pairs().iter().enumerate() {
-        for lo in (0..p.len()).step_by(PAIRS_PER_WEIGHT_CHUNK) {
-            tasks.push((k, lo, (lo + PAIRS_PER_WEIGHT_CHUNK).min(p.len())));
-        }
-    }
-    let partials: Vec<Vec<T>> = tasks
-        .par_iter()
-        .map_init(
-            || (Vec::new(), Vec::new()),
-            |(x_buf, dy_buf), &(k, lo, hi)| {
-                let (gather, scatter) = roles(&map.pairs()[k], transposed);
-                let xs = rows_view(x, c_x, &gather[lo..hi], x_buf);
-                let dys = rows_view(dy, c_dy, &scatter[lo..hi], dy_buf);
-                let xs_t = MatRef::row_major_transposed(xs.data, c_x);
-                let mut part = vec![T::ZERO; w_len];
-                matmul(c_x, c_dy, hi - lo, &mut part, c_dy, false, xs_t, dys);
-                part
-            },
-        )
-        .collect();
-    let mut dw = vec![T::ZERO; map.num_offsets() * w_len];
-    if w_len == 0 {
+    let n_offsets = map.num_offsets();
+    let mut dw = vec![T::ZERO; n_offsets * w_len];
+    let n_dst = if transposed { map.n_in() } else { map.n_out() };
+    if w_len == 0 || n_dst == 0 {
         return dw;
     }
+    let n_blocks = n_dst.div_ceil(ROWS_PER_WEIGHT_BLOCK);
+    let lanes = WEIGHT_GRAD_LANES.min(n_blocks);
+    let blocks_per_lane = n_blocks.div_ceil(lanes);
+    let partials: Vec<Vec<T>> = (0..lanes)
+        .into_par_iter()
+        .map(|lane| {
+            let mut acc = vec![T::ZERO; n_offsets * w_len];
+            let (mut x_buf, mut dy_buf) = (Vec::new(), Vec::new());
+            let blocks = lane * blocks_per_lane..((lane + 1) * blocks_per_lane).min(n_blocks);
+            for block in blocks {
+                let row0 = block * ROWS_PER_WEIGHT_BLOCK;
+                let row1 = (row0 + ROWS_PER_WEIGHT_BLOCK).min(n_dst);
+                for (k, pairs) in map.pairs().iter().enumerate() {
+                    let (gather, scatter) = roles(pairs, transposed);
+                    let lo = scatter.partition_point(|&r| (r as usize) < row0);
+                    let hi = lo + scatter[lo..].partition_point(|&r| (r as usize) < row1);
+                    if lo == hi {
+                        continue;
+                    }
+                    let xs = rows_view(x, c_x, &gather[lo..hi], &mut x_buf);
+                    let dys = rows_view(dy, c_dy, &scatter[lo..hi], &mut dy_buf);
+                    let xs_t = MatRef::row_major_transposed(xs.data, c_x);
+                    let acc_k = &mut acc[k * w_len..(k + 1) * w_len];
+                    matmul(c_x, c_dy, hi - lo, acc_k, c_dy, true, xs_t, dys);
+                }
+            }
+            acc
+        })
+        .collect();
     dw.par_chunks_mut(w_len).enumerate().for_each(|(k, dw_k)| {
-        // Tasks are in offset order, so summing in task order is a fixed order per offset.
-        for (_, part) in tasks.iter().zip(&partials).filter(|((tk, _, _), _)| *tk == k) {
-            for (d, &p) in dw_k.iter_mut().zip(part) {
+        for part in &partials {
+            for (d, &p) in dw_k.iter_mut().zip(&part[k * w_len..(k + 1) * w_len]) {
                 *d += p;
             }
         }
