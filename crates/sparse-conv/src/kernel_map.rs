@@ -19,20 +19,25 @@ use crate::coords::{CoordSet, offset_key_delta};
 use crate::error::{Error, Result};
 
 /// The kernel offsets of a `kernel_size³` kernel on a tensor of stride `tensor_stride`, in
-/// flat-index order (x fastest, then y, then z; SPEC §1.4).
-///
-/// Odd sizes are centred (`-(k/2)..=k/2`); even sizes run `0..k`, as torchsparse v1.2's
-/// `KernelRegion` does, which makes kernel 2 / stride 2 tile each coarse cell exactly.
-/// Offsets are in finest-voxel units (multiplied by the tensor stride).
+/// torchsparse v1.2's flat-index order (`KernelRegion`): per axis `-(k/2)+1 ..= k/2` for even
+/// `k` and `-(k/2) ..= k/2` for odd `k`; odd kernels run x fastest, then y, then z (SPEC §1.4),
+/// even kernels z fastest, then y, then x. Kernel 2 is `{0, 1}` per axis, which makes
+/// kernel 2 / stride 2 tile each coarse cell exactly. Offsets are in finest-voxel units
+/// (multiplied by the tensor stride).
 pub fn kernel_offsets(kernel_size: usize, tensor_stride: u32) -> Vec<[i32; 3]> {
     let k = kernel_size as i32;
     let ts = tensor_stride as i32;
-    let axis: Vec<i32> = if k % 2 == 1 { (-(k / 2)..=k / 2).collect() } else { (0..k).collect() };
+    let lo = if k % 2 == 1 { -(k / 2) } else { -(k / 2) + 1 };
+    let axis: Vec<i32> = (lo..=k / 2).collect();
     let mut out = Vec::with_capacity(kernel_size.pow(3));
-    for &z in &axis {
-        for &y in &axis {
-            for &x in &axis {
-                out.push([x * ts, y * ts, z * ts]);
+    for &outer in &axis {
+        for &middle in &axis {
+            for &inner in &axis {
+                out.push(if k % 2 == 1 {
+                    [inner * ts, middle * ts, outer * ts]
+                } else {
+                    [outer * ts, middle * ts, inner * ts]
+                });
             }
         }
     }
@@ -241,7 +246,7 @@ mod tests {
     use crate::coords::VoxelCoord;
 
     #[test]
-    fn offsets_run_x_fastest_then_y_then_z() {
+    fn offsets_follow_torchsparse_order_for_odd_and_even_kernels() {
         let o = kernel_offsets(3, 2);
         assert_eq!(o.len(), 27);
         assert_eq!(o[0], [-2, -2, -2]);
@@ -254,19 +259,20 @@ mod tests {
             let [x, y, z] = off.map(|v| v / 2 + 1);
             assert_eq!(idx as i32, (z * 3 + y) * 3 + x);
         }
-        assert_eq!(
-            kernel_offsets(2, 1),
-            vec![
-                [0, 0, 0],
-                [1, 0, 0],
-                [0, 1, 0],
-                [1, 1, 0],
-                [0, 0, 1],
-                [1, 0, 1],
-                [0, 1, 1],
-                [1, 1, 1]
-            ]
-        );
+        // Even kernels: z fastest (torchsparse v1.2 `KernelRegion`, region type 0).
+        let k2 = [
+            [0, 0, 0],
+            [0, 0, 1],
+            [0, 1, 0],
+            [0, 1, 1],
+            [1, 0, 0],
+            [1, 0, 1],
+            [1, 1, 0],
+            [1, 1, 1],
+        ];
+        assert_eq!(kernel_offsets(2, 1), k2);
+        let k4 = kernel_offsets(4, 1);
+        assert_eq!((k4[0], k4[1], k4[63]), ([-1, -1, -1], [-1, -1, 0], [2, 2, 2]));
         assert_eq!(kernel_offsets(1, 4), vec![[0, 0, 0]]);
     }
 

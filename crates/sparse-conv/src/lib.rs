@@ -12,7 +12,8 @@
 //! - [`batch_norm`]: a fused BatchNorm(+ReLU) over the active voxels with its backward.
 //! - [`layers`]: candle-nn style layers built from a `VarBuilder`.
 //!
-//! Semantics follow torchsparse v1.2 (SPEC §1.4): kernel offsets in x-fastest order, strided
+//! Semantics follow torchsparse v1.2 (SPEC §1.4): kernel offsets in its `KernelRegion` order
+//! (x fastest for odd kernels, z fastest for even ones), strided
 //! outputs at `floor(c / 2s)·2s`, transposed convolutions on the encoder's kernel map.
 //!
 //! ```

@@ -27,6 +27,7 @@ const CASES: &[(Kind, usize, u32)] = &[
     (Kind::Submanifold, 1, 1),
     (Kind::Submanifold, 2, 1),
     (Kind::Submanifold, 3, 1),
+    (Kind::Submanifold, 4, 1),
     (Kind::Submanifold, 5, 1),
     (Kind::Strided, 1, 2),
     (Kind::Strided, 2, 2),
@@ -90,11 +91,12 @@ fn setup(
     }
 }
 
-/// Flat kernel index of per-axis offset steps `d` (SPEC §1.4: x fastest).
+/// Flat kernel index of per-axis offset steps `d`: x fastest for odd kernels (SPEC §1.4),
+/// z fastest for even ones (torchsparse v1.2 `KernelRegion`).
 fn kernel_index(d: [i32; 3], k: i32) -> usize {
-    let lo = if k % 2 == 1 { -(k / 2) } else { 0 };
+    let lo = if k % 2 == 1 { -(k / 2) } else { -(k / 2) + 1 };
     let [x, y, z] = d.map(|v| v - lo);
-    ((z * k + y) * k + x) as usize
+    if k % 2 == 1 { ((z * k + y) * k + x) as usize } else { ((x * k + y) * k + z) as usize }
 }
 
 /// The SPEC §1.4 definitions evaluated on a dense grid, in f64:
@@ -130,8 +132,8 @@ fn dense_reference(
         grid[at..at + c_in].copy_from_slice(&x[r * c_in..(r + 1) * c_in]);
     }
     let ki = k as i32;
-    let steps: Vec<i32> =
-        if ki % 2 == 1 { (-(ki / 2)..=ki / 2).collect() } else { (0..ki).collect() };
+    let lo_step = if ki % 2 == 1 { -(ki / 2) } else { -(ki / 2) + 1 };
+    let steps: Vec<i32> = (lo_step..=ki / 2).collect();
     let sign = if transposed { -1 } else { 1 };
     let mut out = vec![0.0; out_coords.len() * c_out];
     for (r, p) in out_coords.iter().enumerate() {
