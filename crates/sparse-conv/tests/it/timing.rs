@@ -96,7 +96,8 @@ fn ply_reader_and_voxeliser_on_a_tiny_file() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// `MSREG_PROFILE=fwd|data|weight|fwdbwd`: runs one pass 40 times on one thread, for `perf record`.
+/// `MSREG_PROFILE=fwd|data|weight|fwdbwd` (`MSREG_PROFILE_C` channels, default 64): runs one
+/// pass 40 times on one thread, for `perf record`.
 /// Without the variable it runs the pass once on a tiny scene.
 #[test]
 fn profile_one_pass() {
@@ -114,8 +115,9 @@ fn profile_one_pass() {
     };
     let (set, _) = CoordSet::from_coords(&scene).unwrap();
     let map = Arc::new(KernelMap::build(&set, &set, 3, 1).unwrap());
-    let x = Tensor::ones((set.len(), 64), candle_core::DType::F32, &Device::Cpu).unwrap();
-    let w = Tensor::ones((27, 64, 64), candle_core::DType::F32, &Device::Cpu).unwrap();
+    let c: usize = std::env::var("MSREG_PROFILE_C").ok().and_then(|v| v.parse().ok()).unwrap_or(64);
+    let x = Tensor::ones((set.len(), c), candle_core::DType::F32, &Device::Cpu).unwrap();
+    let w = Tensor::ones((27, c, c), candle_core::DType::F32, &Device::Cpu).unwrap();
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     pool.install(|| {
         for _ in 0..loops {
