@@ -36,6 +36,36 @@ fn is_contiguous_run(rows: &[u32]) -> bool {
     }
 }
 
+/// For every offset, where each destination-row block starts in its pair list:
+/// pairs `bounds[k][b]..bounds[k][b + 1]` of offset `k` scatter into rows
+/// `b · block_rows..(b + 1) · block_rows`.
+///
+/// One sequential pass per offset. Binary-searching each block's range instead costs a cache
+/// miss per probe and was 7 % of the forward pass.
+fn block_bounds(
+    map: &KernelMap,
+    transposed: bool,
+    block_rows: usize,
+    n_blocks: usize,
+) -> Vec<Vec<usize>> {
+    map.pairs()
+        .par_iter()
+        .map(|p| {
+            let (_, scatter) = roles(p, transposed);
+            let mut bounds = Vec::with_capacity(n_blocks + 1);
+            let mut j = 0;
+            for b in 0..=n_blocks {
+                let row0 = b * block_rows;
+                while j < scatter.len() && (scatter[j] as usize) < row0 {
+                    j += 1;
+                }
+                bounds.push(j);
+            }
+            bounds
+        })
+        .collect()
+}
+
 /// Copies rows `rows` of the row-major `src` (`cols` wide) into `buf`.
 fn gather_into<T: Scalar>(src: &[T], cols: usize, rows: &[u32], buf: &mut Vec<T>) {
     // Reused buffers only grow, so this zero-fills at most once per size.
@@ -87,16 +117,15 @@ pub(crate) fn gather_gemm_scatter<T: Scalar>(
         return dst;
     }
     let w_len = c_src * c_dst;
+    let bounds = block_bounds(map, transposed, ROWS_PER_BLOCK, n_dst.div_ceil(ROWS_PER_BLOCK));
     dst.par_chunks_mut(ROWS_PER_BLOCK * c_dst).enumerate().for_each_init(
         // The product buffer never needs more than one block of rows: no per-offset resize.
         || (Vec::new(), vec![T::ZERO; ROWS_PER_BLOCK * c_dst]),
         |(gather_buf, product_buf), (block, dst_block)| {
             let row0 = block * ROWS_PER_BLOCK;
-            let row1 = row0 + dst_block.len() / c_dst;
             for (k, pairs) in map.pairs().iter().enumerate() {
                 let (gather, scatter) = roles(pairs, transposed);
-                let lo = scatter.partition_point(|&r| (r as usize) < row0);
-                let hi = lo + scatter[lo..].partition_point(|&r| (r as usize) < row1);
+                let (lo, hi) = (bounds[k][block], bounds[k][block + 1]);
                 if lo == hi {
                     continue;
                 }
@@ -146,6 +175,7 @@ pub(crate) fn weight_grad<T: Scalar>(
     let n_blocks = n_dst.div_ceil(ROWS_PER_WEIGHT_BLOCK);
     let lanes = WEIGHT_GRAD_LANES.min(n_blocks);
     let blocks_per_lane = n_blocks.div_ceil(lanes);
+    let bounds = block_bounds(map, transposed, ROWS_PER_WEIGHT_BLOCK, n_blocks);
     let partials: Vec<Vec<T>> = (0..lanes)
         .into_par_iter()
         .map(|lane| {
@@ -153,12 +183,9 @@ pub(crate) fn weight_grad<T: Scalar>(
             let (mut x_buf, mut dy_buf) = (Vec::new(), Vec::new());
             let blocks = lane * blocks_per_lane..((lane + 1) * blocks_per_lane).min(n_blocks);
             for block in blocks {
-                let row0 = block * ROWS_PER_WEIGHT_BLOCK;
-                let row1 = (row0 + ROWS_PER_WEIGHT_BLOCK).min(n_dst);
                 for (k, pairs) in map.pairs().iter().enumerate() {
                     let (gather, scatter) = roles(pairs, transposed);
-                    let lo = scatter.partition_point(|&r| (r as usize) < row0);
-                    let hi = lo + scatter[lo..].partition_point(|&r| (r as usize) < row1);
+                    let (lo, hi) = (bounds[k][block], bounds[k][block + 1]);
                     if lo == hi {
                         continue;
                     }
