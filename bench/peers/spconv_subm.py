@@ -18,6 +18,14 @@ import json
 import numpy as np
 import torch
 import spconv.pytorch as spconv
+import spconv.pytorch.cppcore as spconv_cppcore
+import spconv.pytorch.ops as spconv_ops
+
+if not torch.cuda.is_available():
+    # spconv 2.3.8's backward asks torch for the current CUDA stream even on CPU tensors,
+    # which fails without a driver; the CPU kernels ignore the stream, so hand them 0.
+    spconv_cppcore.get_current_stream = lambda: 0
+    spconv_ops.get_current_stream = lambda: 0
 
 from sparse_conv_common import case_entry, dense_gemm_gflops, kernel_map, load_voxels, median_ms
 

@@ -6,6 +6,13 @@
 
 mod commands;
 
+/// mimalloc keeps freed memory for reuse: training and the sparse-conv backward allocate and
+/// free tens of megabytes per step, and glibc's malloc returns such blocks to the kernel each
+/// time, so every step pays the page faults again (96 ms vs 156 ms for a 64-channel
+/// forward + backward at 54k voxels on 2 threads).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};

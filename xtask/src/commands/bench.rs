@@ -29,6 +29,29 @@ pub(crate) struct BenchArgs {
 enum Suite {
     /// Voxel + normals + FPFH, RANSAC and ICP against Open3D on redkitchen 1 → 0.
     Classical(ClassicalArgs),
+    /// 3×3×3 submanifold sparse convolution (forward, forward + backward, kernel map) on a
+    /// synthetic indoor scene and a real 3DMatch fragment, with the dense-GEMM ceiling; with
+    /// `--peers`, spconv and a PyTorch gather-GEMM-scatter on the same voxels (1 thread).
+    SparseConv(SparseConvArgs),
+}
+
+#[derive(Debug, Args)]
+struct SparseConvArgs {
+    /// Threads for our side (rayon).
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Channels (c → c) of the cases.
+    #[arg(long, num_args = 1.., default_values_t = [32, 64, 128])]
+    channels: Vec<usize>,
+    /// Repetitions; medians are reported.
+    #[arg(long, default_value_t = 7)]
+    repeats: usize,
+    /// Also run the peers (python3 with torch and spconv), one thread each.
+    #[arg(long)]
+    peers: bool,
+    /// Print only the JSON object (the default output is the same object, pretty-printed).
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -50,6 +73,7 @@ struct ClassicalArgs {
 pub(crate) fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
     match &args.suite {
         Suite::Classical(a) => classical(a),
+        Suite::SparseConv(a) => sparse_conv(a),
     }
 }
 
@@ -260,6 +284,116 @@ fn fpfh_agreement(
         String::from_utf8_lossy(&output.stderr)
     );
     serde_json::from_slice(&output.stdout).context("parsing the agreement JSON")
+}
+
+fn sparse_conv(args: &SparseConvArgs) -> anyhow::Result<ExitCode> {
+    use msreg_sparse_conv::bench::{
+        BenchConfig, run, synthetic_indoor_scene, voxelize_points, voxels_to_text,
+    };
+    anyhow::ensure!(
+        args.threads > 0 && args.repeats > 0,
+        "--threads and --repeats must be positive"
+    );
+    let root = super::project_root();
+    let mut scenes =
+        vec![("synthetic_indoor_2.5cm".to_string(), synthetic_indoor_scene(0.025, 0.25, 1))];
+    let fragment = root.join("../shared/data/3dmatch/7-scenes-redkitchen/cloud_bin_0.ply");
+    if fragment.is_file() {
+        let cloud = read_cloud(&fragment)?;
+        let points: Vec<[f32; 3]> = cloud.positions().iter().map(|p| [p.x, p.y, p.z]).collect();
+        scenes.push(("3dmatch_redkitchen_bin0_2.5cm".to_string(), voxelize_points(&points, 0.025)));
+    } else {
+        tracing::warn!(path = %fragment.display(), "not found: running the synthetic scene only");
+    }
+    let ours = run(&BenchConfig {
+        threads: args.threads,
+        channels: args.channels.clone(),
+        repeats: args.repeats,
+        scenes: scenes.clone(),
+    })?;
+    let mut report = serde_json::to_value(&ours)?;
+    if args.peers {
+        let dir = root.join("target/bench_sparse_conv");
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        let mut scene_args: Vec<std::ffi::OsString> = Vec::new();
+        for (name, voxels) in &scenes {
+            let file = dir.join(format!("{name}.txt"));
+            std::fs::write(&file, voxels_to_text(voxels))
+                .with_context(|| format!("writing {}", file.display()))?;
+            scene_args.extend([
+                "--voxels".into(),
+                file.into_os_string(),
+                "--name".into(),
+                name.into(),
+            ]);
+        }
+        let channels: Vec<String> = args.channels.iter().map(ToString::to_string).collect();
+        let mut peers = serde_json::Map::new();
+        for script in ["spconv_subm.py", "torch_gather_gemm.py"] {
+            let output = Command::new("python3")
+                .arg(root.join("bench/peers").join(script))
+                .args(&scene_args)
+                .args(["--threads", "1", "--repeats", &args.repeats.to_string(), "--channels"])
+                .args(&channels)
+                .env("OMP_NUM_THREADS", "1")
+                .output()
+                .with_context(|| {
+                    format!("running python3 bench/peers/{script} (pip install torch spconv)")
+                })?;
+            anyhow::ensure!(
+                output.status.success(),
+                "{script} failed: {}",
+                String::from_utf8_lossy(&output.stderr)
+            );
+            let peer: serde_json::Value = serde_json::from_slice(&output.stdout)
+                .with_context(|| format!("parsing the JSON of {script}"))?;
+            peers.insert(script.trim_end_matches(".py").to_string(), peer);
+        }
+        let ratios = peer_ratios(&report, &peers);
+        if let Some(map) = report.as_object_mut() {
+            map.insert("peers".into(), serde_json::Value::Object(peers));
+            map.insert("speedup_vs_peers".into(), ratios);
+        }
+    }
+    if let Some(map) = report.as_object_mut() {
+        map.insert("uptime".into(), uptime().into());
+    }
+    if args.json {
+        println!("{report}");
+    } else {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Peer time / our time per (peer, scene, channels) for the forward and forward + backward
+/// passes (higher is better for us).
+fn peer_ratios(
+    ours: &serde_json::Value,
+    peers: &serde_json::Map<String, serde_json::Value>,
+) -> serde_json::Value {
+    let key =
+        |c: &serde_json::Value| format!("{}/{}", c["scene"].as_str().unwrap_or("?"), c["cin"]);
+    let mut out = serde_json::Map::new();
+    for (peer, report) in peers {
+        let mut cases = serde_json::Map::new();
+        for ours_case in ours["cases"].as_array().into_iter().flatten() {
+            let theirs =
+                report["cases"].as_array().into_iter().flatten().find(|c| key(c) == key(ours_case));
+            if let Some(theirs) = theirs {
+                let ratio = |k: &str| match (theirs[k].as_f64(), ours_case[k].as_f64()) {
+                    (Some(t), Some(o)) if o > 0.0 => json!(t / o),
+                    _ => serde_json::Value::Null,
+                };
+                cases.insert(
+                    key(ours_case),
+                    json!({"fwd": ratio("fwd_ms"), "fwd_bwd": ratio("fwd_bwd_ms")}),
+                );
+            }
+        }
+        out.insert(peer.clone(), serde_json::Value::Object(cases));
+    }
+    serde_json::Value::Object(out)
 }
 
 fn uptime() -> String {
