@@ -120,45 +120,44 @@ pub fn render_registration(view: &RegistrationView<'_>, config: &RenderConfig) -
         .map(|p| camera.project(p).nearness_m)
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), d| (lo.min(d), hi.max(d)));
     let depth_span = (hi - lo).max(1e-9);
-    let line_h = 10 * config.text_scale;
-    let caption_lines = caption_lines(view);
-    let footer_h = line_h * caption_lines.len() as u32 + config.text_scale * 4;
+    let canvases = panels
+        .iter()
+        .map(|(title, src)| {
+            let mut canvas = Canvas::new(w, h, BACKGROUND_RGB);
+            for (points, color) in [(&tgt, TARGET_RGB), (src, SOURCE_RGB)] {
+                for p in points.iter() {
+                    let q = camera.project(p);
+                    // Nearer points are brighter: 45 % at the far end of the fitted range.
+                    let shade = 0.45 + 0.55 * ((q.nearness_m - lo) / depth_span).clamp(0.0, 1.0);
+                    canvas.splat(&q, color, shade, i64::from(config.point_radius_px));
+                }
+            }
+            (*title, canvas)
+        })
+        .collect();
+    Ok(compose(canvases, &caption_lines(view), config))
+}
+
+/// Lays `panels` out side by side with their titles and separators, and `caption` under them.
+fn compose(panels: Vec<(&str, Canvas)>, caption: &[String], config: &RenderConfig) -> RgbImage {
+    let (w, h, ts) = (config.panel_width_px, config.panel_height_px, config.text_scale);
+    let line_h = 10 * ts;
+    let footer_h = line_h * caption.len() as u32 + ts * 4;
     let mut out =
         RgbImage::from_pixel(w * panels.len() as u32, h + footer_h, image::Rgb(BACKGROUND_RGB));
-    for (k, (title, src)) in panels.iter().enumerate() {
-        let mut canvas = Canvas::new(w, h, BACKGROUND_RGB);
-        for (points, color) in [(&tgt, TARGET_RGB), (src, SOURCE_RGB)] {
-            for p in points.iter() {
-                let q = camera.project(p);
-                // Nearer points are brighter: 45 % at the far end of the fitted range.
-                let shade = 0.45 + 0.55 * ((q.nearness_m - lo) / depth_span).clamp(0.0, 1.0);
-                canvas.splat(&q, color, shade, i64::from(config.point_radius_px));
-            }
-        }
-        canvas.text(
-            title,
-            config.text_scale * 4,
-            config.text_scale * 4,
-            config.text_scale,
-            TEXT_RGB,
-        );
+    for (k, (title, mut canvas)) in panels.into_iter().enumerate() {
+        canvas.text(title, ts * 4, ts * 4, ts, TEXT_RGB);
         if k > 0 {
             canvas.vertical_rule(0, SEPARATOR_RGB);
         }
         image::imageops::overlay(&mut out, &canvas.into_image(), i64::from(w) * k as i64, 0);
     }
     let mut footer = Canvas::new(out.width(), footer_h, BACKGROUND_RGB);
-    for (i, line) in caption_lines.iter().enumerate() {
-        footer.text(
-            line,
-            config.text_scale * 4,
-            config.text_scale * 2 + line_h * i as u32,
-            config.text_scale,
-            TEXT_RGB,
-        );
+    for (i, line) in caption.iter().enumerate() {
+        footer.text(line, ts * 4, ts * 2 + line_h * i as u32, ts, TEXT_RGB);
     }
     image::imageops::overlay(&mut out, &footer.into_image(), 0, i64::from(h));
-    Ok(out)
+    out
 }
 
 /// Renders each `(title, cloud)` in its own panel, side by side, each with its own camera
@@ -178,11 +177,8 @@ pub fn render_coloured_panels(
     if panels.is_empty() || w == 0 || h == 0 {
         return Err(Error::Render("need at least one panel of at least one pixel".into()));
     }
-    let line_h = 10 * config.text_scale;
-    let footer_h = line_h * caption.len() as u32 + config.text_scale * 4;
-    let mut out =
-        RgbImage::from_pixel(w * panels.len() as u32, h + footer_h, image::Rgb(BACKGROUND_RGB));
-    for (k, (title, cloud)) in panels.iter().enumerate() {
+    let mut canvases = Vec::with_capacity(panels.len());
+    for (title, cloud) in panels {
         let points: Vec<Point3<f64>> = cloud.positions().iter().map(|p| p.cast::<f64>()).collect();
         let camera = Camera::fit(&points, &points, &Point3::origin(), w, h).ok_or_else(|| {
             Error::Render(format!("panel {title}: need at least 3 points, got {}", cloud.len()))
@@ -204,30 +200,9 @@ pub fn render_coloured_panels(
             let on_top = Projected { nearness_m: f64::INFINITY, ..*q };
             canvas.splat(&on_top, color_of(i), 1.0, i64::from(config.point_radius_px) + 1);
         }
-        canvas.text(
-            title,
-            config.text_scale * 4,
-            config.text_scale * 4,
-            config.text_scale,
-            TEXT_RGB,
-        );
-        if k > 0 {
-            canvas.vertical_rule(0, SEPARATOR_RGB);
-        }
-        image::imageops::overlay(&mut out, &canvas.into_image(), i64::from(w) * k as i64, 0);
+        canvases.push((*title, canvas));
     }
-    let mut footer = Canvas::new(out.width(), footer_h, BACKGROUND_RGB);
-    for (i, line) in caption.iter().enumerate() {
-        footer.text(
-            line,
-            config.text_scale * 4,
-            config.text_scale * 2 + line_h * i as u32,
-            config.text_scale,
-            TEXT_RGB,
-        );
-    }
-    image::imageops::overlay(&mut out, &footer.into_image(), 0, i64::from(h));
-    Ok(out)
+    Ok(compose(canvases, caption, config))
 }
 
 fn caption_lines(view: &RegistrationView<'_>) -> Vec<String> {
