@@ -14,6 +14,24 @@ pub enum Error {
         /// The underlying error.
         source: std::io::Error,
     },
+    /// A text file is malformed.
+    #[error("{}:{line}: {message}", path.display())]
+    Parse {
+        /// The file (or the name given for parsed text).
+        path: PathBuf,
+        /// The 1-based line of the fault.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// An argument of a metric is invalid (empty input, mismatched lengths, a bad threshold).
+    #[error("invalid {what}: {reason}")]
+    InvalidInput {
+        /// The argument.
+        what: &'static str,
+        /// Why it is rejected.
+        reason: String,
+    },
     /// A picture cannot be drawn (empty clouds, empty layout).
     #[error("render: {0}")]
     Render(String),

@@ -1,13 +1,15 @@
 //! # msreg-bench
 //!
 //! Dataset loaders, evaluation metrics and reports of the registration benchmarks. Today:
-//! pictures of registrations ([`render`]); the 3DMatch `gt.log` format is read by
+//! pictures of registrations ([`render`]) and the metrics ([`metrics`]: feature-match
+//! recall, scaled registration error, RRE / RTE, the official 3DMatch registration recall with
+//! its `gt.info` reader); the 3DMatch `gt.log` format is read by
 //! `msreg_geometry::io::gt_log`, since training-pair sources need it too. To come: the 3DMatch / 3DLoMatch, ETH and TUM
-//! pair sources and the metrics (feature match recall, scaled registration error, RRE / RTE,
-//! registration recall) with their reports.
+//! pair sources and the reports.
 //!
 
 pub mod error;
+pub mod metrics;
 pub mod render;
 
 pub use error::{Error, Result};
