@@ -1,4 +1,5 @@
-//! Shared helpers of msreg's end-to-end tests (the tests themselves are in `e2e/`).
+//! Shared helpers of msreg's tests (the end-to-end tests themselves are in `e2e/`). The
+//! library has no dependencies, so every crate's tests can use it.
 
 use std::path::PathBuf;
 
@@ -10,19 +11,19 @@ use std::path::PathBuf;
 ///
 /// # Panics
 /// When the data is absent and `CI=true`.
-pub fn shared_data(test: &str) -> Option<PathBuf> {
+pub fn shared_data() -> Option<PathBuf> {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data");
     if dir.is_dir() {
         return Some(dir);
     }
     assert!(
         std::env::var("CI").as_deref() != Ok("true"),
-        "{test}: {} is missing, and CI=true requires it",
+        "CI=true but the shared data directory {} is missing",
         dir.display()
     );
     #[allow(clippy::print_stderr, reason = "a skipped test says why")]
     {
-        eprintln!("{test}: skipped, {} not found", dir.display());
+        eprintln!("skipped: no shared data at {}", dir.display());
     }
     None
 }

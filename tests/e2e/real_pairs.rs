@@ -41,7 +41,7 @@ fn load(data: &Path, rel: &str) -> PointCloud {
 
 #[test]
 fn threedmatch_moved_pair() {
-    let Some(data) = shared_data("threedmatch_moved_pair") else { return };
+    let Some(data) = shared_data() else { return };
     let src = load(&data, "3dmatch/7-scenes-redkitchen/cloud_bin_1.ply");
     let tgt = load(&data, "3dmatch/moved-pair/cloud_bin_0_moved.ply");
     let gt = read_transform(&data.join("3dmatch/moved-pair/T_moved0_from_bin1.txt")).unwrap();
@@ -50,7 +50,7 @@ fn threedmatch_moved_pair() {
 
 #[test]
 fn threedmatch_redkitchen_1_to_0() {
-    let Some(data) = shared_data("threedmatch_redkitchen_1_to_0") else { return };
+    let Some(data) = shared_data() else { return };
     let scene = data.join("3dmatch/7-scenes-redkitchen");
     let gt = read_gt_log(&scene.join("gt.log"))
         .unwrap()
@@ -65,7 +65,7 @@ fn threedmatch_redkitchen_1_to_0() {
 
 #[test]
 fn threedmatch_voxelized_pair() {
-    let Some(data) = shared_data("threedmatch_voxelized_pair") else { return };
+    let Some(data) = shared_data() else { return };
     let src = load(&data, "3dmatch/voxelized-pair/src.ply");
     let tgt = load(&data, "3dmatch/voxelized-pair/ref.ply");
     let gt = read_transform(&data.join("3dmatch/voxelized-pair/T_ref_from_src.txt")).unwrap();
@@ -74,7 +74,7 @@ fn threedmatch_voxelized_pair() {
 
 #[test]
 fn bunny_scans() {
-    let Some(data) = shared_data("bunny_scans") else { return };
+    let Some(data) = shared_data() else { return };
     let scans = data.join("bunny/scans");
     let poses = read_named_poses(&scans.join("poses_world_from_scan.txt")).unwrap();
     let pose = |name: &str| poses.iter().find(|(n, _)| n == name).unwrap().1;
@@ -92,7 +92,7 @@ fn bunny_scans() {
 
 #[test]
 fn libpointmatcher_car() {
-    let Some(data) = shared_data("libpointmatcher_car") else { return };
+    let Some(data) = shared_data() else { return };
     let dir = data.join("lidar/libpointmatcher");
     let poses = msreg_geometry::io::read_pose_list_csv(&dir.join("carCloudList.csv")).unwrap();
     let pose = |name: &str| poses.iter().find(|(n, _)| n == name).unwrap().1;

@@ -144,16 +144,8 @@ fn bad_input_exits_with_two_and_names_the_file() {
 
 #[test]
 fn udge_preview_writes_pairs_with_coloured_positives() {
-    let eth = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/eth/gazebo_summer");
-    if !eth.is_dir() {
-        assert!(
-            std::env::var("CI").as_deref() != Ok("true"),
-            "{} is missing under CI",
-            eth.display()
-        );
-        eprintln!("udge_preview: skipped, {} not found", eth.display());
-        return;
-    }
+    let Some(data) = msreg_tests::shared_data() else { return };
+    let eth = data.join("eth/gazebo_summer");
     let out = scratch("udge");
     let o = xtask(&[
         "udge-preview".as_ref(),

@@ -2,7 +2,7 @@
 //! header (or line count) declares.
 
 use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 use msreg_geometry::io::{
@@ -11,22 +11,7 @@ use msreg_geometry::io::{
 };
 use msreg_geometry::transform::rotation_error_deg;
 
-/// The shared data directory, or `None` (with the reason printed) where it is absent.
-/// Under CI (`CI=true`) an absent directory fails the test instead: there the data must be
-/// present, and a silent skip would hide it.
-fn shared_data() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
-    if dir.is_dir() {
-        return Some(dir);
-    }
-    assert!(
-        std::env::var("CI").as_deref() != Ok("true"),
-        "CI=true but the shared data directory {} is missing",
-        dir.display()
-    );
-    println!("skipped: no shared data at {}", dir.display());
-    None
-}
+use msreg_tests::shared_data;
 
 /// Point clouds: path under `shared/data`, points its header (or line count) declares.
 const CLOUDS: &[(&str, usize)] = &[

@@ -9,28 +9,14 @@
 //! 3.4 cm) 1e-2, 1e-2 rad and 2e-2 m. The PLY files store float32 coordinates, as TEASER++
 //! reads them too.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use msreg_geometry::MatchedPoints;
 use msreg_geometry::io::read_cloud;
 use msreg_robust::{Teaser, TeaserConfig};
 use nalgebra::{Matrix3, Point3, UnitQuaternion, Vector3};
 
-/// The shared data directory, or `None` (with the reason printed) where it is absent.
-/// Under CI (`CI=true`) an absent directory fails the test instead.
-fn shared_data() -> Option<PathBuf> {
-    let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data"));
-    if dir.is_dir() {
-        return Some(dir.to_path_buf());
-    }
-    assert!(
-        std::env::var("CI").as_deref() != Ok("true"),
-        "CI=true but the shared data directory {} is missing",
-        dir.display()
-    );
-    println!("skipped: no shared data at {}", dir.display());
-    None
-}
+use msreg_tests::shared_data;
 
 fn numbers(path: &Path) -> Vec<f64> {
     std::fs::read_to_string(path)

@@ -16,24 +16,11 @@ mod real_scans;
 mod sources;
 mod throughput;
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-/// The shared data directory, or `None` (with the reason printed) where it is absent.
-/// Under CI (`CI=true`) an absent directory fails the test instead: there the data must be
-/// present, and a silent skip would hide it.
-pub(crate) fn shared_data() -> Option<PathBuf> {
-    let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")).to_path_buf();
-    if dir.is_dir() {
-        return Some(dir);
-    }
-    assert!(
-        std::env::var("CI").as_deref() != Ok("true"),
-        "CI=true but the shared data directory {} is missing",
-        dir.display()
-    );
-    println!("skipped: no shared data at {}", dir.display());
-    None
-}
+/// The shared data directory (`msreg_tests::shared_data`: skips with a reason, fails under
+/// `CI=true`).
+pub(crate) use msreg_tests::shared_data;
 
 /// A fresh temporary directory for one test.
 pub(crate) fn temp_dir(tag: &str) -> PathBuf {
