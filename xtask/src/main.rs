@@ -37,6 +37,9 @@ enum Command {
     /// Write a few UDGE training pairs generated from a folder of scans as PLY files, the
     /// positives coloured.
     UdgePreview(commands::udge_preview::UdgePreviewArgs),
+    /// Print a model configuration's (or model file's) architecture, parameter count and
+    /// provenance.
+    ModelInfo(commands::model_info::ModelInfoArgs),
     /// Regenerate the synthetic fixtures under fixtures/ (the golden tests check them).
     Fixtures,
 }
@@ -50,6 +53,7 @@ fn main() -> ExitCode {
         Command::Demo(args) => commands::demo::run(&args),
         Command::Bench(args) => commands::bench::run(&args),
         Command::Fixtures => commands::fixtures::run(),
+        Command::ModelInfo(args) => commands::model_info::run(&args),
         Command::UdgePreview(args) => commands::udge_preview::run(&args),
     };
     match result {

@@ -218,3 +218,67 @@ fn register_with_teaser_and_fgr_reports_stage_inliers() {
         }
     }
 }
+
+#[test]
+fn model_info_counts_the_paper_configuration() {
+    let config = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../configs/model/ms_svconv_b2cm_x2_3head.toml");
+    let o = xtask(&["model-info".as_ref(), "--config".as_ref(), config.as_os_str(), "--json".as_ref()]);
+    assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(report["params"], 9_137_152);
+    assert_eq!(report["heads"], 3);
+    let o = xtask(&["model-info".as_ref(), "--config".as_ref(), "absent.toml".as_ref()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("absent.toml"));
+}
+
+#[test]
+fn register_with_a_learned_model_file() {
+    let dir = scratch("msvconv");
+    let (src, tgt, gt) = write_pair(&dir);
+    // A random tiny model: the contract (JSON, descriptor name, grids) is what is tested here;
+    // registration quality belongs to the trained models.
+    let config = msreg_model::ModelConfig {
+        name: "tiny".into(),
+        grid_sizes_m: vec![0.05, 0.1],
+        shared_weights: true,
+        width: 0.125,
+        descriptor_dim: 32,
+    };
+    let model = dir.join("tiny.safetensors");
+    let trainer = msreg_model::trainer::Trainer::new(
+        &config,
+        msreg_model::trainer::TrainConfig::from_scratch(0, 1),
+    )
+    .unwrap();
+    trainer.save_model(&model).unwrap();
+    let o = xtask(&[
+        "register".as_ref(),
+        src.as_os_str(),
+        tgt.as_os_str(),
+        "--descriptor".as_ref(),
+        "msvconv".as_ref(),
+        "--model".as_ref(),
+        model.as_os_str(),
+        "--gt".as_ref(),
+        gt.as_os_str(),
+        "--json".as_ref(),
+    ]);
+    assert!(matches!(o.status.code(), Some(0 | 1)), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(report["descriptor"], "msvconv");
+    assert!((report["voxel_m"].as_f64().unwrap() - 0.05).abs() < 1e-6, "{report}");
+    assert!(report["n_correspondences"].as_u64().unwrap() > 0);
+    // --voxel rescales the model's grids; without --model it is a usage error.
+    let o = xtask(&[
+        "register".as_ref(),
+        src.as_os_str(),
+        tgt.as_os_str(),
+        "--descriptor".as_ref(),
+        "msvconv".as_ref(),
+        "--json".as_ref(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--model"));
+}

@@ -268,58 +268,62 @@ impl SparseBatchNorm {
     /// `train`, with the running statistics otherwise.
     ///
     /// # Errors
-    /// [`Error::Unsupported`] in training with fewer than 2 voxels (the unbiased variance is
-    /// undefined; PyTorch refuses too); [`Error::ShapeMismatch`] on a channel mismatch.
+    /// Those of [`Self::forward_features_t`].
     pub fn forward_t(&self, x: &SparseTensor, train: bool) -> Result<SparseTensor> {
+        x.with_features(self.forward_features_t(x.features(), train)?)
+    }
+
+    /// Normalises the rows of a dense `N × C` matrix (the same BatchNorm1d for per-point
+    /// features that are not on a voxel grid).
+    ///
+    /// # Errors
+    /// [`Error::Unsupported`] in training with fewer than 2 rows (the unbiased variance is
+    /// undefined; PyTorch refuses too); [`Error::ShapeMismatch`] on a channel mismatch.
+    pub fn forward_features_t(&self, x: &Tensor, train: bool) -> Result<Tensor> {
         let BatchNormConfig { momentum, eps, relu } = self.config;
-        let y = if train {
-            let n = x.len();
-            if n < 2 {
-                return Err(Error::Unsupported {
-                    op: "SparseBatchNorm::forward_t",
-                    detail: format!("training statistics need at least 2 voxels, got {n}"),
-                });
-            }
-            let (mean, var) = batch_stats(x.features())?;
-            let y = batch_norm_relu(
-                x.features(),
-                &self.weight,
-                &self.bias,
-                (&mean, &var),
-                eps,
-                relu,
-                StatsSource::Batch,
-            )?;
-            let unbias = n as f64 / (n - 1) as f64;
-            let update = |running: &Var, batch: Vec<f64>| -> Result<()> {
-                let old = running.as_tensor().to_dtype(DType::F64)?.to_vec1::<f64>()?;
-                let new: Vec<f64> = old
-                    .iter()
-                    .zip(batch)
-                    .map(|(o, b)| (1.0 - momentum) * o + momentum * b)
-                    .collect();
-                let t = Tensor::from_vec(new, old.len(), running.device())?
-                    .to_dtype(running.dtype())?;
-                running.set(&t)?;
-                Ok(())
-            };
-            update(&self.running_mean, mean)?;
-            update(&self.running_var, var.iter().map(|v| v * unbias).collect())?;
-            y
-        } else {
+        if !train {
             let mean = self.running_mean.as_tensor().to_dtype(DType::F64)?.to_vec1::<f64>()?;
             let var = self.running_var.as_tensor().to_dtype(DType::F64)?.to_vec1::<f64>()?;
-            batch_norm_relu(
-                x.features(),
+            return batch_norm_relu(
+                x,
                 &self.weight,
                 &self.bias,
                 (&mean, &var),
                 eps,
                 relu,
                 StatsSource::Fixed,
-            )?
+            );
+        }
+        let (n, _) = x.dims2()?;
+        if n < 2 {
+            return Err(Error::Unsupported {
+                op: "SparseBatchNorm::forward_features_t",
+                detail: format!("training statistics need at least 2 rows, got {n}"),
+            });
+        }
+        let (mean, var) = batch_stats(x)?;
+        let y = batch_norm_relu(
+            x,
+            &self.weight,
+            &self.bias,
+            (&mean, &var),
+            eps,
+            relu,
+            StatsSource::Batch,
+        )?;
+        let unbias = n as f64 / (n - 1) as f64;
+        let update = |running: &Var, batch: Vec<f64>| -> Result<()> {
+            let old = running.as_tensor().to_dtype(DType::F64)?.to_vec1::<f64>()?;
+            let new: Vec<f64> =
+                old.iter().zip(batch).map(|(o, b)| (1.0 - momentum) * o + momentum * b).collect();
+            let t =
+                Tensor::from_vec(new, old.len(), running.device())?.to_dtype(running.dtype())?;
+            running.set(&t)?;
+            Ok(())
         };
-        x.with_features(y)
+        update(&self.running_mean, mean)?;
+        update(&self.running_var, var.iter().map(|v| v * unbias).collect())?;
+        Ok(y)
     }
 
     /// The running mean.

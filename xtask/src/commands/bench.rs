@@ -33,6 +33,9 @@ enum Suite {
     /// synthetic indoor scene and a real 3DMatch fragment, with the dense-GEMM ceiling; with
     /// `--peers`, spconv and a PyTorch gather-GEMM-scatter on the same voxels (1 thread).
     SparseConv(SparseConvArgs),
+    /// MS-SVConv descriptor extraction on a 3DMatch fragment and one training step, at each
+    /// width and thread count; with `--peers`, the same network in PyTorch + spconv.
+    Model(super::bench_model::ModelBenchArgs),
 }
 
 #[derive(Debug, Args)]
@@ -74,6 +77,7 @@ pub(crate) fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
     match &args.suite {
         Suite::Classical(a) => classical(a),
         Suite::SparseConv(a) => sparse_conv(a),
+        Suite::Model(a) => super::bench_model::run(a),
     }
 }
 

@@ -3,8 +3,10 @@
 use std::path::{Path, PathBuf};
 
 pub(crate) mod bench;
+pub(crate) mod bench_model;
 pub(crate) mod demo;
 pub(crate) mod fixtures;
+pub(crate) mod model_info;
 pub(crate) mod register;
 pub(crate) mod udge_preview;
 

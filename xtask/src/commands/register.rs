@@ -8,15 +8,16 @@ use std::time::Instant;
 use clap::{Args, ValueEnum};
 use msreg_bench::render::{RegistrationView, RenderConfig, render_registration, save_png};
 use msreg_geometry::io::{read_cloud, read_transform, write_ply};
-use msreg_geometry::ports::RobustEstimator as _;
+use msreg_geometry::ports::{DescriptorExtractor as _, RobustEstimator as _};
 use msreg_geometry::transform::matrix_rows;
 use msreg_robust::{
     Fgr, FgrConfig, MaxCliqueMode, RotationTimGraph, ScaleMode, Teaser, TeaserConfig,
 };
 use serde_json::json;
+use msreg_model::MsSvConvExtractor;
 use xtask::pipeline::{
-    AnyEstimator, NormalsTowards, PipelineConfig, auto_base_voxel, classical_ransac,
-    classical_with, evaluate,
+    AnyEstimator, DescribeAt, NormalsTowards, PipelineConfig, auto_base_voxel, classical_ransac,
+    classical_with, evaluate, learned_with,
 };
 
 /// Arguments of `register`.
@@ -27,12 +28,17 @@ pub(crate) struct RegisterArgs {
     /// The target cloud.
     tgt: PathBuf,
     /// Base resolution of the data in metres (2.5 cm for 3DMatch, ~2 mm for the bunny); FPFH
-    /// works at twice it. Chosen from the data when absent.
+    /// works at twice it. Chosen from the data when absent. With `--descriptor msvconv` it
+    /// replaces the model's finest grid (the others stay in the model's ratios); absent, the
+    /// model file's grids are used.
     #[arg(long)]
     voxel: Option<f32>,
     /// Descriptor.
     #[arg(long, value_enum, default_value_t = Descriptor::Fpfh)]
     descriptor: Descriptor,
+    /// MS-SVConv model file (safetensors written by msreg), for `--descriptor msvconv`.
+    #[arg(long)]
+    model: Option<PathBuf>,
     /// Robust estimator.
     #[arg(long, value_enum, default_value_t = Estimator::Ransac)]
     estimator: Estimator,
@@ -146,6 +152,8 @@ enum TimGraph {
 enum Descriptor {
     /// Fast Point Feature Histograms (33-d).
     Fpfh,
+    /// The learned MS-SVConv descriptor (32-d); needs `--model`.
+    Msvconv,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -181,15 +189,20 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
     let gt = args.gt.as_deref().map(read_transform).transpose()?;
     let load_s = start.elapsed().as_secs_f64();
 
-    let (base_voxel_m, voxel_auto) = match args.voxel {
-        Some(v) => {
+    let learned = match args.descriptor {
+        Descriptor::Fpfh => None,
+        Descriptor::Msvconv => Some(load_extractor(args)?),
+    };
+    let (base_voxel_m, voxel_auto) = match (args.voxel, &learned) {
+        (None, Some(extractor)) => (extractor.model().config().grid_sizes_m[0] as f32, false),
+        (Some(v), _) => {
             anyhow::ensure!(
                 v.is_finite() && v > 0.0,
                 "--voxel must be a positive length in metres, got {v}"
             );
             (v, false)
         }
-        None => {
+        (None, None) => {
             let probe = PipelineConfig::for_base_voxel(1.0, args.seed);
             let v = auto_base_voxel(&src, probe.fpfh_voxel_factor)?
                 .max(auto_base_voxel(&tgt, probe.fpfh_voxel_factor)?);
@@ -217,7 +230,14 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
         }
     };
     let estimator_name = estimator.name().to_string();
-    let pipeline = classical_with(&config, estimator)?;
+    let pipeline = match learned {
+        None => classical_with(&config, estimator)?,
+        Some(extractor) => {
+            config.describe_at = DescribeAt::BaseGrid;
+            learned_with(&config, extractor, estimator)?
+        }
+    };
+    let descriptor_name = pipeline.extractor.name().to_string();
     let mut outcome = pipeline.run(&src, &tgt, &config)?;
     outcome.timings.load = load_s;
     outcome.timings.total = start.elapsed().as_secs_f64();
@@ -228,7 +248,7 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
     let eval = gt.map(|gt| evaluate(&outcome, &gt, config.inlier_distance_m()));
     if let Some(png) = &args.render {
         let caption = vec![format!(
-            "fpfh + {estimator_name}{}: {} matches, {} inliers",
+            "{descriptor_name} + {estimator_name}{}: {} matches, {} inliers",
             if config.refine { " + icp" } else { "" },
             outcome.matches.len(),
             outcome.estimate.inliers.len()
@@ -251,7 +271,7 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
     let report = json!({
         "ok": outcome.valid,
         "T_tgt_from_src": matrix_rows(&outcome.t_tgt_from_src),
-        "descriptor": "fpfh",
+        "descriptor": descriptor_name,
         "estimator": estimator_name,
         "refine": if config.refine { "icp" } else { "none" },
         "voxel_m": base_voxel_m,
@@ -274,6 +294,33 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
         print_human(&args.src, &args.tgt, &report);
     }
     Ok(if outcome.valid { ExitCode::SUCCESS } else { ExitCode::from(1) })
+}
+
+/// The model of `--model`, its grids rescaled so that the finest is `--voxel` when given.
+fn load_extractor(args: &RegisterArgs) -> anyhow::Result<MsSvConvExtractor> {
+    let path = args.model.as_deref().ok_or_else(|| {
+        anyhow::anyhow!("--descriptor msvconv needs --model FILE (a model written by msreg)")
+    })?;
+    let grids = match args.voxel {
+        None => None,
+        Some(v) => {
+            anyhow::ensure!(
+                v.is_finite() && v > 0.0,
+                "--voxel must be a positive length in metres, got {v}"
+            );
+            let file = msreg_model::model_file::read_model_file(path, &candle_core::Device::Cpu)?;
+            let g = &file.config.grid_sizes_m;
+            Some(g.iter().map(|x| x / g[0] * f64::from(v)).collect())
+        }
+    };
+    let (extractor, file) = MsSvConvExtractor::from_file(path, grids)?;
+    tracing::info!(
+        model = %path.display(),
+        name = file.config.name,
+        grids_m = ?extractor.model().config().grid_sizes_m,
+        "loaded the learned descriptor"
+    );
+    Ok(extractor)
 }
 
 fn print_human(src: &Path, tgt: &Path, report: &serde_json::Value) {

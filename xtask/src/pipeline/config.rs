@@ -10,6 +10,16 @@ pub enum NormalsTowards {
     Centroid,
 }
 
+/// Which of the two prepared clouds the descriptor sees (and the matches live on).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DescribeAt {
+    /// The FPFH grid (`fpfh_voxel_factor` base voxels): the classical recipe.
+    FpfhGrid,
+    /// The base grid: the learned descriptor, whose finest head is the base voxel (the
+    /// reference feeds it clouds grid-sampled at `first_subsampling`).
+    BaseGrid,
+}
+
 /// Parameters of the FPFH + RANSAC + ICP pipeline.
 ///
 /// `base_voxel_m` is the data's base resolution (the learned descriptor's finest grid: 2.5 cm
@@ -24,6 +34,8 @@ pub struct PipelineConfig {
     pub fpfh_voxel_factor: f32,
     /// Normal orientation.
     pub normals_towards: NormalsTowards,
+    /// Which cloud is described and matched.
+    pub describe_at: DescribeAt,
     /// Normal radius, in FPFH voxels.
     pub normal_radius_voxels: f32,
     /// FPFH radius, in FPFH voxels.
@@ -54,6 +66,7 @@ impl PipelineConfig {
             base_voxel_m,
             fpfh_voxel_factor: 2.0,
             normals_towards: NormalsTowards::Origin,
+            describe_at: DescribeAt::FpfhGrid,
             normal_radius_voxels: 2.0,
             feature_radius_voxels: 5.0,
             ransac_distance_voxels: 1.5,

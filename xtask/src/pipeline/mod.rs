@@ -16,12 +16,13 @@ use msreg_geometry::ports::{
 };
 use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
 use msreg_geometry::voxel::{VoxelMode, voxelize};
-use msreg_geometry::{MatchedPoints, PointCloud};
+use msreg_geometry::{Descriptors, MatchedPoints, PointCloud};
+use msreg_model::MsSvConvExtractor;
 use msreg_robust::{Fgr, Icp, IcpConfig, Ransac, RansacConfig, Teaser};
 use nalgebra::{Isometry3, Point3};
 
 pub use auto_voxel::auto_base_voxel;
-pub use config::{NormalsTowards, PipelineConfig};
+pub use config::{DescribeAt, NormalsTowards, PipelineConfig};
 
 /// Wall time of each stage, seconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
@@ -61,7 +62,7 @@ pub struct Outcome {
     /// Whether the estimator found a valid transform with at least
     /// [`PipelineConfig::min_inliers`] inliers.
     pub valid: bool,
-    /// The putative correspondences, as points of the coarse clouds.
+    /// The putative correspondences, as points of the described clouds.
     pub matches: MatchedPoints,
     /// The estimator's result.
     pub estimate: Estimate,
@@ -215,8 +216,36 @@ impl RobustEstimator for AnyEstimator {
     }
 }
 
-/// The classical pipeline with an estimator chosen at run time.
-pub type ConfigurablePipeline = Pipeline<Fpfh, MutualMatcher, AnyEstimator, Icp>;
+/// A descriptor chosen at run time (the CLI's `--descriptor`); both report
+/// `msreg_model::Error`, which wraps the geometry crate's errors.
+#[derive(Debug, Clone)]
+pub enum AnyDescriptor {
+    /// FPFH on the FPFH grid.
+    Fpfh(Fpfh),
+    /// The learned MS-SVConv descriptor on the base grid (boxed: the network is large).
+    MsSvConv(Box<MsSvConvExtractor>),
+}
+
+impl DescriptorExtractor for AnyDescriptor {
+    type Error = msreg_model::Error;
+
+    fn name(&self) -> &str {
+        match self {
+            Self::Fpfh(d) => d.name(),
+            Self::MsSvConv(d) => d.name(),
+        }
+    }
+
+    fn describe(&self, cloud: &PointCloud) -> Result<Descriptors, Self::Error> {
+        match self {
+            Self::Fpfh(d) => Ok(d.describe(cloud)?),
+            Self::MsSvConv(d) => d.describe(cloud),
+        }
+    }
+}
+
+/// The pipeline with descriptor and estimator chosen at run time.
+pub type ConfigurablePipeline = Pipeline<AnyDescriptor, MutualMatcher, AnyEstimator, Icp>;
 
 /// [`classical`] with `estimator` in place of its RANSAC.
 ///
@@ -227,7 +256,30 @@ pub fn classical_with(
     estimator: AnyEstimator,
 ) -> anyhow::Result<ConfigurablePipeline> {
     let Pipeline { extractor, matcher, refiner, .. } = classical(config)?;
-    Ok(Pipeline { extractor, matcher, estimator, refiner })
+    Ok(Pipeline { extractor: AnyDescriptor::Fpfh(extractor), matcher, estimator, refiner })
+}
+
+/// [`classical_with`] with the learned descriptor in place of FPFH, describing (and matching)
+/// the clouds voxelised at the base grid, the model's finest grid.
+///
+/// # Errors
+/// As [`classical`].
+pub fn learned_with(
+    config: &PipelineConfig,
+    extractor: MsSvConvExtractor,
+    estimator: AnyEstimator,
+) -> anyhow::Result<ConfigurablePipeline> {
+    anyhow::ensure!(
+        config.describe_at == DescribeAt::BaseGrid,
+        "the learned descriptor describes the base-grid clouds (set describe_at = BaseGrid)"
+    );
+    let Pipeline { matcher, refiner, .. } = classical(config)?;
+    Ok(Pipeline {
+        extractor: AnyDescriptor::MsSvConv(Box::new(extractor)),
+        matcher,
+        estimator,
+        refiner,
+    })
 }
 
 /// The RANSAC of [`classical`], for callers that choose the estimator.
@@ -268,10 +320,14 @@ where
             "preprocessed"
         );
 
+        let (src_c, tgt_c) = match config.describe_at {
+            DescribeAt::FpfhGrid => (&src_p.coarse, &tgt_p.coarse),
+            DescribeAt::BaseGrid => (&src_p.fine, &tgt_p.fine),
+        };
         let clock = Instant::now();
         let extractor = &self.extractor;
         let (src_d, tgt_d) =
-            rayon::join(|| extractor.describe(&src_p.coarse), || extractor.describe(&tgt_p.coarse));
+            rayon::join(|| extractor.describe(src_c), || extractor.describe(tgt_c));
         let (src_d, tgt_d) =
             (src_d.context("source descriptors")?, tgt_d.context("target descriptors")?);
         timings.describe = clock.elapsed().as_secs_f64();
@@ -279,7 +335,7 @@ where
         let clock = Instant::now();
         let correspondences = self.matcher.match_features(&src_d, &tgt_d)?;
         let matches =
-            MatchedPoints::from_correspondences(&src_p.coarse, &tgt_p.coarse, &correspondences)?;
+            MatchedPoints::from_correspondences(src_c, tgt_c, &correspondences)?;
         timings.match_ = clock.elapsed().as_secs_f64();
         tracing::info!(correspondences = matches.len(), "matched");
 

@@ -1,0 +1,58 @@
+//! The learned descriptor behind the [`DescriptorExtractor`] port.
+
+use std::path::Path;
+
+use candle_core::Device;
+use msreg_geometry::ports::DescriptorExtractor;
+use msreg_geometry::{Descriptors, PointCloud};
+
+use crate::error::{Error, Result};
+use crate::model_file::{ModelFile, load_for_inference};
+use crate::network::MsSvConv;
+
+/// MS-SVConv descriptors in evaluation mode: one L2-normalised descriptor per input point.
+#[derive(Debug, Clone)]
+pub struct MsSvConvExtractor {
+    model: MsSvConv,
+}
+
+impl MsSvConvExtractor {
+    /// Wraps a network (its BatchNorms are used with their running statistics).
+    pub fn new(model: MsSvConv) -> Self {
+        Self { model }
+    }
+
+    /// Loads a model file for inference on the CPU; `grid_sizes_m` overrides the file's grids.
+    ///
+    /// # Errors
+    /// Those of [`load_for_inference`].
+    pub fn from_file(path: &Path, grid_sizes_m: Option<Vec<f64>>) -> Result<(Self, ModelFile)> {
+        let (model, file) = load_for_inference(path, &Device::Cpu, grid_sizes_m)?;
+        Ok((Self::new(model), file))
+    }
+
+    /// The network.
+    pub fn model(&self) -> &MsSvConv {
+        &self.model
+    }
+}
+
+impl DescriptorExtractor for MsSvConvExtractor {
+    type Error = Error;
+
+    fn name(&self) -> &str {
+        "msvconv"
+    }
+
+    /// # Errors
+    /// [`Error::Input`] for an empty cloud or a non-finite point.
+    fn describe(&self, cloud: &PointCloud) -> Result<Descriptors> {
+        if cloud.is_empty() {
+            return Err(Error::Input("cannot describe an empty cloud".into()));
+        }
+        let features = self.model.forward_t(&[cloud.positions()], false)?;
+        let dim = features.dims2()?.1;
+        let data = features.flatten_all()?.to_vec1::<f32>()?;
+        Ok(Descriptors::new(dim, data)?)
+    }
+}

@@ -1,0 +1,149 @@
+//! MS-SVConv (SPEC §1.1–1.2): one sparse U-Net run on the cloud voxelised at S grids (shared
+//! or independent weights), each head's voxel features gathered back to the points and
+//! reduced by the post-MLP, L2-normalised, concatenated, fused by a two-block MLP and
+//! L2-normalised again.
+
+use candle_core::{Device, Tensor};
+use candle_nn::{Init, Linear, Module as _, VarBuilder};
+use msreg_sparse_conv::{BatchNormConfig, SparseBatchNorm, sparse_batch_norm};
+use nalgebra::Point3;
+
+use crate::config::ModelConfig;
+use crate::error::Result;
+use crate::unet::SparseUnet;
+use crate::voxelize::voxelize_batch;
+
+/// Slope of every LeakyReLU in the MLPs (SPEC §1.1, §1.2).
+const LEAKY_SLOPE: f64 = 0.2;
+/// Added to norms before dividing, as the reference does.
+const NORM_EPS: f64 = 1e-20;
+
+/// `LeakyReLU(BN(Linear(x)))` over rows (TP3D's `MLP` block).
+#[derive(Debug, Clone)]
+struct MlpBlock {
+    linear: Linear,
+    bn: SparseBatchNorm,
+}
+
+impl MlpBlock {
+    /// PyTorch's default `Linear` init (uniform ±1/√fan_in for weight and bias).
+    fn new(
+        c_in: usize,
+        c_out: usize,
+        bias: bool,
+        bn_momentum: f64,
+        vb: VarBuilder<'_>,
+    ) -> Result<Self> {
+        let bound = 1.0 / (c_in.max(1) as f64).sqrt();
+        let init = Init::Uniform { lo: -bound, up: bound };
+        let lin = vb.pp("linear");
+        let weight = lin.get_with_hints((c_out, c_in), "weight", init)?;
+        let bias = bias.then(|| lin.get_with_hints(c_out, "bias", init)).transpose()?;
+        let bn_config = BatchNormConfig { momentum: bn_momentum, eps: 1e-5, relu: false };
+        Ok(Self {
+            linear: Linear::new(weight, bias),
+            bn: sparse_batch_norm(c_out, bn_config, vb.pp("bn"))?,
+        })
+    }
+
+    fn forward_t(&self, x: &Tensor, train: bool) -> Result<Tensor> {
+        let y = self.bn.forward_features_t(&self.linear.forward(x)?, train)?;
+        Ok(candle_nn::ops::leaky_relu(&y, LEAKY_SLOPE)?)
+    }
+}
+
+/// One head's weights: the U-Net and the per-point post-MLP (64·width → descriptor).
+#[derive(Debug, Clone)]
+struct Head {
+    unet: SparseUnet,
+    post_mlp: MlpBlock,
+}
+
+/// The MS-SVConv descriptor network.
+///
+/// Parameter names (what a weight file holds): `heads.{h}.unet.…`, `heads.{h}.post_mlp.…`
+/// (one head `h = 0` with shared weights, one per grid otherwise) and `fusion.{0,1}.…`.
+#[derive(Debug, Clone)]
+pub struct MsSvConv {
+    config: ModelConfig,
+    heads: Vec<Head>,
+    fusion: [MlpBlock; 2],
+    device: Device,
+}
+
+impl MsSvConv {
+    /// Builds the network of `config`, creating or loading its parameters through `vb`.
+    ///
+    /// # Errors
+    /// [`crate::Error::Config`] for an invalid configuration; a candle error if `vb` holds a
+    /// parameter of another shape (e.g. weights of another width).
+    pub fn new(config: &ModelConfig, vb: VarBuilder<'_>) -> Result<Self> {
+        config.validate()?;
+        let channels = config.channels();
+        let n_weight_sets = if config.shared_weights { 1 } else { config.num_heads() };
+        let dim = config.descriptor_dim;
+        let heads = (0..n_weight_sets)
+            .map(|h| {
+                let vh = vb.pp("heads").pp(h.to_string());
+                Ok(Head {
+                    unet: SparseUnet::new(channels, vh.pp("unet"))?,
+                    post_mlp: MlpBlock::new(channels.decoder, dim, true, 0.1, vh.pp("post_mlp"))?,
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let vf = vb.pp("fusion");
+        let fusion = [
+            MlpBlock::new(config.num_heads() * dim, dim, false, 0.05, vf.pp("0"))?,
+            MlpBlock::new(dim, dim, false, 0.05, vf.pp("1"))?,
+        ];
+        Ok(Self { config: config.clone(), heads, fusion, device: vb.device().clone() })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ModelConfig {
+        &self.config
+    }
+
+    /// The device the parameters live on.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    /// Descriptors of every point of every cloud: a `(Σ Nᵢ) × descriptor_dim` f32 tensor,
+    /// rows in cloud order then point order, each row of unit length.
+    ///
+    /// All clouds are one batch: in training (`train`) the BatchNorm statistics are over the
+    /// whole batch, as the reference computes them for the sources (then the targets) of a
+    /// mini-batch (SPEC §1.1).
+    ///
+    /// # Errors
+    /// [`crate::Error::Input`] for an empty cloud or a non-finite point; engine errors (in
+    /// training, a level with fewer than 2 voxels).
+    pub fn forward_t(&self, clouds: &[&[Point3<f32>]], train: bool) -> Result<Tensor> {
+        let per_head = self
+            .config
+            .grid_sizes_m
+            .iter()
+            .enumerate()
+            .map(|(s, &grid_m)| {
+                let head = &self.heads[if self.config.shared_weights { 0 } else { s }];
+                let batch = voxelize_batch(clouds, grid_m, &self.device)?;
+                let voxels = head.unet.forward_t(&batch.tensor, train)?;
+                let points = voxels.features().index_select(&batch.point_rows, 0)?;
+                l2_normalize(&head.post_mlp.forward_t(&points, train)?)
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let x = Tensor::cat(&per_head, 1)?;
+        let x = self.fusion[1].forward_t(&self.fusion[0].forward_t(&x, train)?, train)?;
+        l2_normalize(&x)
+    }
+}
+
+/// Divides each row by its Euclidean norm (+1e-20, SPEC §1.1).
+///
+/// # Errors
+/// A candle error for a non-2-D tensor.
+pub fn l2_normalize(x: &Tensor) -> Result<Tensor> {
+    let norm = (x.sqr()?.sum_keepdim(1)?.sqrt()? + NORM_EPS)?;
+    Ok(x.broadcast_div(&norm)?)
+}

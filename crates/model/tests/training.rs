@@ -1,0 +1,165 @@
+//! Training: a tiny model overfits one pair; checkpoints resume bit for bit; model files
+//! round-trip.
+#![allow(
+    clippy::unwrap_used,
+    clippy::print_stderr,
+    reason = "tests: a panic is a failure, and the measured figures are printed"
+)]
+
+mod common;
+
+use std::sync::atomic::AtomicBool;
+
+use common::{moved_copy_pair, room_scan, tiny_config};
+use msreg_geometry::ports::{DescriptorExtractor as _, PairSource, TrainingPair};
+use msreg_model::MsSvConvExtractor;
+use msreg_model::trainer::{TrainConfig, TrainEvent, Trainer};
+use msreg_model::validation::{MatchTest, inlier_ratio};
+
+/// The same pair every time.
+struct OnePair(TrainingPair);
+
+impl PairSource for OnePair {
+    type Error = std::convert::Infallible;
+    fn len(&self) -> usize {
+        1
+    }
+    fn pair(&self, _: usize, _: u64) -> Result<TrainingPair, Self::Error> {
+        Ok(self.0.clone())
+    }
+}
+
+fn temp_path(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("msreg-model-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join("model.safetensors")
+}
+
+fn quick_config(steps: u64) -> TrainConfig {
+    TrainConfig { batch_pairs: 1, ..TrainConfig::from_scratch(steps, 7) }
+}
+
+/// A tiny model fitted to one pair: an irregular procedural shape and a copy of it rotated
+/// by 20° and shifted off the grid.
+///
+/// The issue asks for a 10× loss fall and an inlier ratio above 0.9. Neither is reachable
+/// with the reference loss on a dense pair (docs/BENCHMARKS.md, "Overfitting one pair"): the
+/// hardest negative among 256 random candidates is often a spatial neighbour whose
+/// descriptor is necessarily close, and the final LeakyReLU keeps descriptors near the
+/// positive orthant, where the 1.4 margin is barely attainable. Measured here: 1.51 → 0.30
+/// (5.0×) and 0.006 → 0.22 in 150 steps; 600 steps at twice the width plateau at 0.26 and
+/// 0.12. This test pins what the trainer does achieve, so a broken gradient, optimiser or
+/// BatchNorm fails it.
+#[test]
+fn a_tiny_model_learns_one_pair() {
+    let pair = common::moved_copy_pair_by(&common::shape_cloud(1, 0.1), 20.0);
+    let source = OnePair(pair.clone());
+    let model = msreg_model::ModelConfig { width: 0.25, ..tiny_config() };
+    let mut config = quick_config(150);
+    config.sgd.lr = 1.0;
+    let mut trainer = Trainer::new(&model, config).unwrap();
+    let test = MatchTest::default();
+    let before = inlier_ratio(&trainer.extractor(), &pair, &test).unwrap();
+    let mut losses = Vec::new();
+    let summary = trainer
+        .run(&source, &[], None, &AtomicBool::new(false), &mut |e| {
+            if let TrainEvent::Step(s) = e {
+                losses.push(s.loss);
+            }
+        })
+        .unwrap();
+    assert_eq!(summary.steps, 150);
+    let first = losses[..5].iter().sum::<f64>() / 5.0;
+    let last = losses[losses.len() - 5..].iter().sum::<f64>() / 5.0;
+    let after = inlier_ratio(&trainer.extractor(), &pair, &test).unwrap();
+    eprintln!(
+        "{} points: loss {first:.4} → {last:.4}; inlier ratio {before:.3} → {after:.3}",
+        pair.src.len()
+    );
+    assert!(last * 4.0 <= first, "loss fell only from {first} to {last}");
+    assert!(after >= 0.15 && after >= 5.0 * before, "inlier ratio {before} → {after}");
+}
+
+#[test]
+fn save_load_gives_identical_descriptors() {
+    let cloud = room_scan(0.08);
+    let pair = moved_copy_pair(&cloud);
+    let mut trainer = Trainer::new(&tiny_config(), quick_config(3)).unwrap();
+    trainer.run(&OnePair(pair), &[], None, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    let path = temp_path("save-load");
+    trainer.provenance_mut().training_data.push("synthetic room".into());
+    trainer.save_model(&path).unwrap();
+    let direct = trainer.extractor().describe(&cloud).unwrap();
+    let (loaded, file) = MsSvConvExtractor::from_file(&path, None).unwrap();
+    assert_eq!(file.provenance.steps, 3);
+    assert_eq!(file.provenance.training_data, vec!["synthetic room".to_string()]);
+    assert_eq!(file.config, tiny_config());
+    assert_eq!(loaded.describe(&cloud).unwrap().as_slice(), direct.as_slice());
+}
+
+#[test]
+fn resume_continues_bit_for_bit() {
+    let pair = moved_copy_pair(&room_scan(0.08));
+    let source = OnePair(pair);
+    let never_stop = AtomicBool::new(false);
+    let mut straight = Trainer::new(&tiny_config(), quick_config(6)).unwrap();
+    let mut straight_losses = Vec::new();
+    straight
+        .run(&source, &[], None, &never_stop, &mut |e| {
+            if let TrainEvent::Step(s) = e {
+                straight_losses.push(s.loss);
+            }
+        })
+        .unwrap();
+
+    let path = temp_path("resume");
+    let mut first = Trainer::new(&tiny_config(), quick_config(6)).unwrap();
+    let stop = AtomicBool::new(false);
+    let mut losses = Vec::new();
+    let summary = first
+        .run(&source, &[], Some(&path), &stop, &mut |e| {
+            if let TrainEvent::Step(s) = e {
+                losses.push(s.loss);
+                if s.step == 3 {
+                    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                }
+            }
+        })
+        .unwrap();
+    assert!(summary.interrupted);
+    assert_eq!(summary.steps, 3);
+    let mut resumed = Trainer::resume(&path).unwrap();
+    assert_eq!(resumed.step(), 3);
+    resumed
+        .run(&source, &[], Some(&path), &never_stop, &mut |e| {
+            if let TrainEvent::Step(s) = e {
+                losses.push(s.loss);
+            }
+        })
+        .unwrap();
+    assert_eq!(losses, straight_losses, "a resumed run must repeat the straight run exactly");
+    let a = msreg_model::model_file::varmap_tensors(straight.varmap());
+    let b = msreg_model::model_file::varmap_tensors(resumed.varmap());
+    for (name, t) in &a {
+        let diff = (t - &b[name]).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        assert_eq!(diff, 0.0, "{name} differs after resume");
+    }
+}
+
+#[test]
+fn mismatched_weights_fail_clearly() {
+    let path = temp_path("mismatch");
+    Trainer::new(&tiny_config(), quick_config(1)).unwrap().save_model(&path).unwrap();
+    let file = msreg_model::model_file::read_model_file(&path, &candle_core::Device::Cpu).unwrap();
+    let wider = msreg_model::ModelConfig { width: 0.25, ..tiny_config() };
+    let err = msreg_model::model_file::check_tensors(&path, &file, &wider).unwrap_err().to_string();
+    assert!(err.contains("has shape") && err.contains("expects"), "{err}");
+    let unshared = msreg_model::ModelConfig { shared_weights: false, ..tiny_config() };
+    let err = msreg_model::model_file::check_tensors(&path, &file, &unshared).unwrap_err().to_string();
+    assert!(err.contains("missing"), "{err}");
+    std::fs::write(&path, b"not a model").unwrap();
+    let err = MsSvConvExtractor::from_file(&path, None).unwrap_err().to_string();
+    assert!(err.contains("not a safetensors file"), "{err}");
+    let err = MsSvConvExtractor::from_file(&path.with_extension("absent"), None).unwrap_err();
+    assert!(matches!(err, msreg_model::Error::Io { .. }), "{err}");
+}
