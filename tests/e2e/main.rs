@@ -1,11 +1,13 @@
 //! End-to-end registration of the real pairs with ground truth in ../shared/data, and of the
-//! synthetic demo pair, with the classical pipeline (FPFH + RANSAC + ICP).
+//! synthetic demo pair, with the classical pipeline (FPFH + RANSAC + ICP), and the evaluation
+//! harness (`xtask::eval`) on a two-pair fixture.
 #![allow(
     clippy::unwrap_used,
     clippy::print_stdout,
     reason = "tests: a panic is a failure, and the printed errors explain it"
 )]
 
+mod eval;
 mod golden;
 mod real_pairs;
 mod synthetic;

@@ -1,7 +1,7 @@
 //! `cargo xtask <command>`: msreg's command-line interface.
 //!
 //! Exit status: 0 on success, 1 when the estimator found no valid transform (or the demo
-//! missed its accuracy bar), 2 on bad input or usage, with the reason on stderr.
+//! missed its accuracy bar, or an eval pair failed), 2 on bad input or usage, with the reason on stderr.
 #![allow(clippy::print_stdout, clippy::print_stderr, reason = "a CLI reports on stdout and stderr")]
 
 mod commands;
@@ -32,6 +32,9 @@ enum Command {
     /// Register an embedded synthetic scan pair (and the real 3DMatch pair when
     /// ../shared/data exists), print the errors and write the clouds to target/demo/.
     Demo(commands::demo::DemoArgs),
+    /// Run the paper's evaluation protocol on every pair of a dataset and print the
+    /// per-scene table (FMR / SRE / RR / time).
+    Eval(commands::eval::EvalArgs),
     /// Benchmarks against peer implementations, side by side in one run.
     Bench(commands::bench::BenchArgs),
     /// Write a few UDGE training pairs generated from a folder of scans as PLY files, the
@@ -48,6 +51,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Register(args) => commands::register::run(&args),
         Command::Demo(args) => commands::demo::run(&args),
+        Command::Eval(args) => commands::eval::run_command(&args),
         Command::Bench(args) => commands::bench::run(&args),
         Command::Fixtures => commands::fixtures::run(),
         Command::UdgePreview(args) => commands::udge_preview::run(&args),

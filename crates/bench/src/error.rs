@@ -32,6 +32,15 @@ pub enum Error {
         /// Why it is rejected.
         reason: String,
     },
+    /// A dataset folder or one of its files does not follow the dataset's layout (a root
+    /// that is not a folder, an undecodable depth image).
+    #[error("{}: {message}", path.display())]
+    Dataset {
+        /// The folder or file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
     /// A picture cannot be drawn (empty clouds, empty layout).
     #[error("render: {0}")]
     Render(String),

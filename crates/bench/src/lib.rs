@@ -1,14 +1,24 @@
 //! # msreg-bench
 //!
-//! Dataset loaders, evaluation metrics and reports of the registration benchmarks. Today:
-//! pictures of registrations ([`render`]) and the metrics ([`metrics`]: feature-match recall,
-//! scaled registration error, RRE / RTE, the official 3DMatch registration recall with its
-//! `gt.info` reader). The 3DMatch `gt.log` format is read by `msreg_geometry::io::gt_log`,
-//! since training-pair sources need it too. To come: the 3DMatch / 3DLoMatch, ETH and TUM pair
-//! sources, `cargo xtask eval` and its reports.
+//! The evaluation harness of the registration benchmarks:
+//!
+//! - [`datasets`]: loaders turning 3DMatch / 3DLoMatch / ETH (Fontana and 4-scene) / TUM /
+//!   RGB-D / scan folders into pair lists with ground truth, absent files reported;
+//! - [`metrics`]: feature-match recall, scaled registration error, RRE / RTE, the official
+//!   3DMatch registration recall with its `gt.info` reader, per-stage times;
+//! - [`report`]: per-pair results, their per-scene aggregation and the Markdown table;
+//! - [`plot`]: the SVG plot of FMR against τ2;
+//! - [`render`]: pictures of registrations.
+//!
+//! The 3DMatch `gt.log` format is read by `msreg_geometry::io::gt_log`, since training-pair
+//! sources need it too. The pipeline that produces the results (`cargo xtask eval`) lives in
+//! the composition root, `xtask`.
 
+pub mod datasets;
 pub mod error;
 pub mod metrics;
+pub mod plot;
 pub mod render;
+pub mod report;
 
 pub use error::{Error, Result};

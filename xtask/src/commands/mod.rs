@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 pub(crate) mod bench;
 pub(crate) mod demo;
+pub(crate) mod eval;
 pub(crate) mod fixtures;
 pub(crate) mod register;
 pub(crate) mod udge_preview;

@@ -3,6 +3,7 @@
 
 mod auto_voxel;
 mod config;
+mod descriptor;
 
 use std::time::Instant;
 
@@ -22,6 +23,7 @@ use nalgebra::{Isometry3, Point3};
 
 pub use auto_voxel::auto_base_voxel;
 pub use config::{NormalsTowards, PipelineConfig};
+pub use descriptor::{AnyDescriptor, DescriptorChoice, DescriptorError};
 
 /// Wall time of each stage, seconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]

@@ -6,7 +6,8 @@
 //! - [`rre_rte`]: rotation / translation errors with per-dataset success thresholds;
 //! - [`mod@registration_recall`]: the `gt.info` reader and the official 3DMatch registration
 //!   recall;
-//! - [`average`]: the mean over pairs and the mean of per-scene means, both reported.
+//! - [`average`]: the mean over pairs and the mean of per-scene means, both reported;
+//! - [`timing`]: wall time per stage of a pair and its mean.
 //!
 //! Every metric is pure (no IO except the explicit `gt.info` reader) and computed in f64.
 
@@ -15,6 +16,7 @@ pub mod fmr;
 pub mod registration_recall;
 pub mod rre_rte;
 pub mod sre;
+pub mod timing;
 
 pub use average::{Averages, averages};
 pub use fmr::{
@@ -27,3 +29,4 @@ pub use registration_recall::{
 };
 pub use rre_rte::{RegistrationErrors, SuccessThresholds, registration_errors};
 pub use sre::{SRE_DENOMINATOR_GUARD, median, scaled_registration_error};
+pub use timing::StageTimes;

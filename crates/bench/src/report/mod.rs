@@ -1,0 +1,59 @@
+//! The results of an evaluation: one [`PairResult`] per registered pair (a JSON line on
+//! disk), aggregated per scene ([`summary`]) and laid out like the paper's tables
+//! ([`markdown`]).
+
+pub mod markdown;
+pub mod summary;
+
+pub use markdown::render_markdown;
+pub use summary::{FmrPoint, Row, Summary, SummaryConfig, summarize};
+
+use crate::metrics::StageTimes;
+
+/// Everything measured on one pair.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PairResult {
+    /// The scene (sequence) of the pair.
+    pub scene: String,
+    /// The pair's id in its scene.
+    pub pair_id: String,
+    /// Source fragment id.
+    pub src: String,
+    /// Target fragment id.
+    pub tgt: String,
+    /// Whether the fragments are consecutive (left out of the official recall).
+    pub consecutive: bool,
+    /// Points of the source cloud the descriptors were computed on.
+    pub n_src: usize,
+    /// Points of the target cloud the descriptors were computed on.
+    pub n_tgt: usize,
+    /// Mutual descriptor matches between the random subsets (FMR's matches).
+    pub fmr_matches: usize,
+    /// Of those, the ones within τ1 under the ground truth.
+    pub fmr_inliers: usize,
+    /// `fmr_inliers / fmr_matches` (0 without a match).
+    pub inlier_ratio: f64,
+    /// Putative correspondences given to the estimator.
+    pub n_correspondences: usize,
+    /// Inliers the estimator kept.
+    pub n_inliers: usize,
+    /// Whether the estimator stood behind its transform.
+    pub valid: bool,
+    /// The estimate, 4×4 row-major (the identity where estimation failed).
+    pub t_tgt_from_src: [[f64; 4]; 4],
+    /// Relative rotation error, degrees.
+    pub rre_deg: f64,
+    /// Relative translation error, metres.
+    pub rte_m: f64,
+    /// RRE and RTE below the dataset's thresholds (and a valid estimate).
+    pub success: bool,
+    /// Fontana's scaled registration error on the sampled source points.
+    pub sre: f64,
+    /// `ξᵀΣξ / Σ[0,0]` of the official 3DMatch recall, for non-consecutive pairs with a
+    /// gt.info record; success iff ≤ 0.2².
+    pub rr_error: Option<f64>,
+    /// Wall time per stage.
+    pub times: StageTimes,
+    /// Whether both fragments' descriptors came from the cache.
+    pub cached_descriptors: bool,
+}

@@ -1,0 +1,171 @@
+//! `cargo xtask eval`'s engine end to end on a two-pair 3DMatch-style fixture made by the
+//! project's own code (two synthetic scan pairs written as PLY, with a gt.log and gt.info
+//! written here), then every number of the table recomputed from the per-pair results, and
+//! the resume and descriptor-cache paths checked to give the same numbers.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use msreg_bench::datasets::Dataset;
+use msreg_bench::metrics::{information_error, registration_errors};
+use msreg_bench::report::PairResult;
+use msreg_bench::report::markdown::row_cells;
+use msreg_geometry::io::write_ply;
+use msreg_geometry::synthetic::demo_pair;
+use msreg_geometry::transform::{isometry_from_matrix, matrix_rows};
+use nalgebra::{Isometry3, Matrix4, Matrix6};
+use xtask::eval::{EstimatorChoice, EvalConfig, run};
+
+/// Writes fragments 0, 1 (demo pair 1) and 2, 4 (demo pair 2) and their gt files; returns the
+/// two ground truths `T_i_from_j` and the information matrix of pair (2, 4).
+fn write_fixture(scene: &Path) -> (Isometry3<f64>, Isometry3<f64>, Matrix6<f64>) {
+    std::fs::create_dir_all(scene).unwrap();
+    let mut log = String::new();
+    let mut info = String::new();
+    // Σ of pair (2, 4): an identity scaled by 2, so ξᵀΣξ/Σ00 = |ξ|².
+    let sigma = Matrix6::identity() * 2.0;
+    let mut gts = Vec::new();
+    for (seed, i, j) in [(1, 0, 1), (2, 2, 4)] {
+        let pair = demo_pair(seed).unwrap();
+        write_ply(&scene.join(format!("cloud_bin_{i}.ply")), &pair.tgt).unwrap();
+        write_ply(&scene.join(format!("cloud_bin_{j}.ply")), &pair.src).unwrap();
+        let _ = writeln!(log, "{i} {j} 5");
+        for row in matrix_rows(&pair.t_tgt_from_src) {
+            let _ = writeln!(log, "{:.12} {:.12} {:.12} {:.12}", row[0], row[1], row[2], row[3]);
+        }
+        let _ = writeln!(info, "{i} {j} 5");
+        for r in 0..6 {
+            let cells: Vec<String> = (0..6).map(|c| sigma[(r, c)].to_string()).collect();
+            let _ = writeln!(info, "{}", cells.join("\t"));
+        }
+        gts.push(pair.t_tgt_from_src);
+    }
+    std::fs::write(scene.join("gt.log"), log).unwrap();
+    std::fs::write(scene.join("gt.info"), info).unwrap();
+    (gts[0], gts[1], sigma)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let m = v.len() / 2;
+    if v.len().is_multiple_of(2) { 0.5 * (v[m - 1] + v[m]) } else { v[m] }
+}
+
+fn estimate(r: &PairResult) -> Isometry3<f64> {
+    let m = Matrix4::from_fn(|i, j| r.t_tgt_from_src[i][j]);
+    isometry_from_matrix(&m).unwrap()
+}
+
+#[test]
+fn eval_on_a_two_pair_fixture_checks_every_number() {
+    let root = std::env::temp_dir().join(format!("msreg-e2e-eval-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let scene = root.join("synthetic-rooms");
+    let (gt_a, gt_b, sigma) = write_fixture(&scene);
+    let out = root.join("out");
+    let config = EvalConfig::paper(Dataset::ThreeDMatch, &scene, EstimatorChoice::Ransac, &out);
+    let report = run(&config).unwrap();
+    assert!(report.failed.is_empty(), "{:?}", report.failed);
+    assert_eq!((report.results.len(), report.resumed), (2, 0));
+    println!("{}", report.markdown);
+
+    // Per pair: the identities of the pairs and each metric against the ground truth.
+    let [a, b] = &report.results[..] else { panic!("two results") };
+    assert_eq!(
+        (a.pair_id.as_str(), a.src.as_str(), a.tgt.as_str(), a.consecutive),
+        ("0_1", "1", "0", true)
+    );
+    assert_eq!(
+        (b.pair_id.as_str(), b.src.as_str(), b.tgt.as_str(), b.consecutive),
+        ("2_4", "4", "2", false)
+    );
+    for (r, gt) in [(a, &gt_a), (b, &gt_b)] {
+        let e = registration_errors(&estimate(r), gt, &config.thresholds);
+        assert!((e.rre_deg - r.rre_deg).abs() < 1e-6 && (e.rte_m - r.rte_m).abs() < 1e-9);
+        assert_eq!(e.success, r.success);
+        // The synthetic pairs are easy: FPFH + RANSAC registers both.
+        assert!(r.valid && r.success, "{r:?}");
+        // The estimator ran on exactly the FMR matches (same subsets, same mutual test).
+        assert_eq!(r.fmr_matches, r.n_correspondences);
+        assert!((r.inlier_ratio - r.fmr_inliers as f64 / r.fmr_matches as f64).abs() < 1e-15);
+        // FPFH on the repetitive synthetic rooms finds few correct matches (a few per cent),
+        // still enough for RANSAC.
+        assert!(r.inlier_ratio > 0.0 && r.fmr_inliers > 10, "{r:?}");
+        assert!(r.sre.is_finite() && r.sre < 0.2, "{}", r.sre);
+        assert!(!r.cached_descriptors);
+    }
+    // RR: consecutive pair (0, 1) is left out; (2, 4) is judged under Σ.
+    assert!(a.rr_error.is_none());
+    let rr_b = information_error(&estimate(b), &gt_b, &sigma).unwrap();
+    assert!((b.rr_error.unwrap() - rr_b).abs() < 1e-12);
+
+    // Every cell of the table, recomputed from the per-pair results.
+    let summary = report.summary.as_ref().unwrap();
+    let rs = [a, b];
+    let fmr = rs.iter().filter(|r| r.inlier_ratio > 0.05).count() as f64 / 2.0;
+    let success = rs.iter().filter(|r| r.success).count() as f64 / 2.0;
+    let rr_ok = usize::from(rr_b <= 0.04);
+    let expected = [
+        "synthetic-rooms".to_owned(),
+        "2".into(),
+        "0".into(),
+        format!("{fmr:.3}"),
+        format!("{:.3}", (a.inlier_ratio + b.inlier_ratio) / 2.0),
+        format!("{:.4}", median(vec![a.sre, b.sre])),
+        format!("{success:.3}"),
+        format!("{:.2}", median(vec![a.rre_deg, b.rre_deg])),
+        format!("{:.3}", median(vec![a.rte_m, b.rte_m])),
+        format!("{:.3} ({rr_ok}/1)", rr_ok as f64),
+        format!("{:.2}", (a.times.total_s + b.times.total_s) / 2.0),
+    ];
+    assert_eq!(summary.scenes.len(), 1);
+    let cells = row_cells(&summary.scenes[0]);
+    assert_eq!(cells, expected);
+    // One scene: the pooled row and the mean of scenes carry the same numbers.
+    assert_eq!(row_cells(&summary.all_pairs)[1..], expected[1..]);
+    let mean = row_cells(&summary.mean_of_scenes);
+    assert_eq!(mean[1..9], expected[1..9]);
+    assert_eq!(mean[9], format!("{:.3}", rr_ok as f64));
+    assert!(
+        report.markdown.contains(&format!("| {} |", expected.join(" | "))),
+        "{}",
+        report.markdown
+    );
+    // The FMR curve: at τ2 = 0 both pairs count, above the larger ratio none does.
+    let curve = &summary.fmr_curve;
+    assert_eq!((curve[0].tau2, curve[0].over_pairs), (0.0, 1.0));
+    let max_ratio = a.inlier_ratio.max(b.inlier_ratio);
+    for p in curve {
+        let n = rs.iter().filter(|r| r.inlier_ratio > p.tau2).count() as f64 / 2.0;
+        assert_eq!((p.over_pairs, p.over_scenes), (n, n), "τ2 = {}", p.tau2);
+        if p.tau2 >= max_ratio {
+            assert_eq!(p.over_pairs, 0.0);
+        }
+    }
+    assert!(report.svg.contains("<polyline") && report.svg.contains("mean of scenes"));
+    let lines = std::fs::read_to_string(&config.json_path).unwrap();
+    assert_eq!(lines.lines().count(), 2);
+
+    // Re-running resumes: nothing is recomputed and the table is the same.
+    let again = run(&config).unwrap();
+    assert_eq!((again.resumed, again.results.len()), (2, 2));
+    assert_eq!(again.markdown, report.markdown);
+    assert_eq!(std::fs::read_to_string(&config.json_path).unwrap().lines().count(), 2);
+
+    // Without the results but with the descriptor cache: every metric is the same.
+    std::fs::remove_file(&config.json_path).unwrap();
+    let cached = run(&config).unwrap();
+    for (c, r) in cached.results.iter().zip(&report.results) {
+        assert!(c.cached_descriptors);
+        assert_eq!(
+            (c.fmr_matches, c.fmr_inliers, c.n_inliers),
+            (r.fmr_matches, r.fmr_inliers, r.n_inliers)
+        );
+        assert_eq!(
+            (c.rre_deg, c.rte_m, c.sre, c.rr_error),
+            (r.rre_deg, r.rte_m, r.sre, r.rr_error)
+        );
+        assert_eq!(c.times.describe_s, 0.0);
+    }
+    std::fs::remove_dir_all(&root).unwrap();
+}

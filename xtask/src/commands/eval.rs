@@ -1,0 +1,237 @@
+//! `cargo xtask eval --dataset … --root DIR`: the paper's evaluation protocol on every pair
+//! of a dataset, printing the per-scene table and writing the per-pair JSON lines, the
+//! Markdown table and the SVG plot of FMR against τ2 (the engine is `xtask::eval`).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context as _;
+use clap::{Args, ValueEnum};
+use msreg_bench::datasets::{Dataset, LoadOptions};
+use msreg_bench::metrics::SuccessThresholds;
+use xtask::eval::{EstimatorChoice, EvalConfig, run};
+use xtask::pipeline::{DescriptorChoice, NormalsTowards};
+
+/// Arguments of `eval`.
+#[derive(Debug, Args)]
+pub(crate) struct EvalArgs {
+    /// The dataset family of --root.
+    #[arg(long, value_enum)]
+    dataset: DatasetArg,
+    /// The dataset folder (for `pairs`, the folder the list's paths are relative to).
+    #[arg(long)]
+    root: PathBuf,
+    /// `--dataset pairs`: the list file, lines `scene src tgt T_tgt_from_src.txt`.
+    #[arg(long)]
+    pairs: Option<PathBuf>,
+    /// Descriptor.
+    #[arg(long, value_enum, default_value_t = DescriptorArg::Fpfh)]
+    descriptor: DescriptorArg,
+    /// Weights of the learned descriptor (`--descriptor msvconv`).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Robust estimator.
+    #[arg(long, value_enum, default_value_t = EstimatorArg::Ransac)]
+    estimator: EstimatorArg,
+    /// Random points per cloud for FMR and matching.
+    #[arg(long, default_value_t = 5000)]
+    points: usize,
+    /// Base voxel in metres (default: 0.025 for 3DMatch / TUM / RGB-D, 0.04 for ETH, chosen
+    /// from the data for scans and pair lists).
+    #[arg(long)]
+    voxel: Option<f32>,
+    /// τ1: a match is an inlier within this distance under the ground truth, metres.
+    #[arg(long, default_value_t = 0.1)]
+    tau1: f64,
+    /// τ2: a pair's features are recalled when its inlier ratio exceeds this.
+    #[arg(long, default_value_t = 0.05)]
+    tau2: f64,
+    /// The τ2 values of the FMR plot (comma-separated; default 0, 0.01, …, 0.2).
+    #[arg(long, value_delimiter = ',')]
+    tau2_list: Option<Vec<f64>>,
+    /// Success threshold on the rotation error, degrees (default: the dataset's).
+    #[arg(long)]
+    max_rre_deg: Option<f64>,
+    /// Success threshold on the translation error, metres (default: the dataset's).
+    #[arg(long)]
+    max_rte_m: Option<f64>,
+    /// Normal orientation (default: the scanner origin; the centroid for ETH).
+    #[arg(long, value_enum)]
+    normals_towards: Option<TowardsArg>,
+    /// Refine with point-to-plane ICP (not part of the paper's protocol).
+    #[arg(long)]
+    refine: bool,
+    /// TEASER noise bound, metres (default: 0.1 scaled by voxel / 0.025).
+    #[arg(long)]
+    noise_bound: Option<f64>,
+    /// RGB-D and scans: pair frame k + gap with frame k.
+    #[arg(long, default_value_t = 1)]
+    frame_gap: usize,
+    /// RGB-D and scans: step between pairs, frames.
+    #[arg(long, default_value_t = 1)]
+    frame_stride: usize,
+    /// Fontana's benchmark: the `_local.txt` problems instead of `_global.txt`.
+    #[arg(long)]
+    local: bool,
+    /// Pairs evaluated at the same time (default: half the threads, at least 1).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Evaluate only the first N pairs.
+    #[arg(long)]
+    max_pairs: Option<usize>,
+    /// Seed of every random choice.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output folder: descriptor cache, default JSON / Markdown / SVG paths.
+    #[arg(long, default_value = "target/eval")]
+    out: PathBuf,
+    /// Per-pair JSON lines (default OUT/<dataset>-<descriptor>-<estimator>.jsonl).
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// The Markdown table (default OUT/<dataset>-<descriptor>-<estimator>.md).
+    #[arg(long)]
+    markdown: Option<PathBuf>,
+    /// The SVG plot of FMR against τ2 (default OUT/<dataset>-<descriptor>-<estimator>-fmr.svg).
+    #[arg(long)]
+    svg: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum DatasetArg {
+    /// 3DMatch: scene folders with gt.log / gt.info.
+    #[value(name = "3dmatch")]
+    ThreeDMatch,
+    /// 3DLoMatch: scene folders with gt_3DLoMatch.log / .info.
+    #[value(name = "3dlomatch")]
+    ThreeDLoMatch,
+    /// ETH, Fontana et al.: <seq>_global.txt + PointCloud<k>.pcd.
+    Eth,
+    /// ETH 4 scenes (Gojcic et al.), 3DMatch-style.
+    Eth4,
+    /// TUM RGB-D: Fontana's PCD version or raw sequences.
+    Tum,
+    /// Redwood-style RGB-D folders with trajectory.log.
+    Rgbd,
+    /// Range scans with world poses (.conf, poses_world_from_scan.txt, pose list CSV).
+    Scans,
+    /// An explicit pair list (--pairs).
+    Pairs,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum DescriptorArg {
+    /// Fast Point Feature Histograms.
+    Fpfh,
+    /// The learned MS-SVConv descriptor (needs --model).
+    Msvconv,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum EstimatorArg {
+    /// Feature-matching RANSAC.
+    Ransac,
+    /// TEASER (the paper's settings).
+    Teaser,
+    /// Fast Global Registration.
+    Fgr,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum TowardsArg {
+    /// The origin of each cloud's frame.
+    Origin,
+    /// Each cloud's centroid.
+    Centroid,
+}
+
+fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
+    let dataset = match args.dataset {
+        DatasetArg::ThreeDMatch => Dataset::ThreeDMatch,
+        DatasetArg::ThreeDLoMatch => Dataset::ThreeDLoMatch,
+        DatasetArg::Eth => Dataset::Eth,
+        DatasetArg::Eth4 => Dataset::Eth4,
+        DatasetArg::Tum => Dataset::Tum,
+        DatasetArg::Rgbd => Dataset::Rgbd,
+        DatasetArg::Scans => Dataset::Scans,
+        DatasetArg::Pairs => Dataset::Pairs,
+    };
+    let estimator = match args.estimator {
+        EstimatorArg::Ransac => EstimatorChoice::Ransac,
+        EstimatorArg::Teaser => EstimatorChoice::Teaser,
+        EstimatorArg::Fgr => EstimatorChoice::Fgr,
+    };
+    let mut c = EvalConfig::paper(dataset, &args.root, estimator, &args.out);
+    c.descriptor = match args.descriptor {
+        DescriptorArg::Fpfh => DescriptorChoice::Fpfh,
+        DescriptorArg::Msvconv => DescriptorChoice::Msvconv {
+            model: args.model.clone().context("--descriptor msvconv needs --model FILE")?,
+        },
+    };
+    c.load = LoadOptions {
+        frame_gap: args.frame_gap,
+        frame_stride: args.frame_stride,
+        fontana_local: args.local,
+        pair_list: args.pairs.clone(),
+    };
+    c.base_voxel_m = args.voxel;
+    c.num_points = args.points;
+    c.tau1_m = args.tau1;
+    c.tau2 = args.tau2;
+    if let Some(list) = &args.tau2_list {
+        c.tau2_curve.clone_from(list);
+    }
+    let d = dataset.thresholds();
+    c.thresholds = SuccessThresholds {
+        rotation_deg: args.max_rre_deg.unwrap_or(d.rotation_deg),
+        translation_m: args.max_rte_m.unwrap_or(d.translation_m),
+    };
+    if let Some(t) = args.normals_towards {
+        c.normals_towards = match t {
+            TowardsArg::Origin => NormalsTowards::Origin,
+            TowardsArg::Centroid => NormalsTowards::Centroid,
+        };
+    }
+    c.refine = args.refine;
+    c.noise_bound_m = args.noise_bound;
+    c.seed = args.seed;
+    c.jobs = args.jobs.unwrap_or_else(|| (rayon::current_num_threads() / 2).max(1));
+    c.max_pairs = args.max_pairs;
+    let stem = format!("{}-{}-{}", dataset.name(), c.descriptor.name(), estimator.name());
+    c.json_path = args.json.clone().unwrap_or_else(|| args.out.join(format!("{stem}.jsonl")));
+    c.cache_dir = args.out.join("cache");
+    c.progress = !args.quiet;
+    Ok(c)
+}
+
+pub(crate) fn run_command(args: &EvalArgs) -> anyhow::Result<ExitCode> {
+    let c = config(args)?;
+    let report = run(&c)?;
+    let stem = format!("{}-{}-{}", c.dataset.name(), c.descriptor.name(), c.estimator.name());
+    let md_path = args.markdown.clone().unwrap_or_else(|| args.out.join(format!("{stem}.md")));
+    let svg_path = args.svg.clone().unwrap_or_else(|| args.out.join(format!("{stem}-fmr.svg")));
+    for (path, text) in [(&md_path, &report.markdown), (&svg_path, &report.svg)] {
+        if text.is_empty() {
+            continue;
+        }
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+    }
+    println!("{}", report.markdown);
+    println!(
+        "per-pair results: {} ({} resumed); table: {}; plot: {}",
+        c.json_path.display(),
+        report.resumed,
+        md_path.display(),
+        svg_path.display()
+    );
+    Ok(if report.summary.is_some() && report.failed.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}

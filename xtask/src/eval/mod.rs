@@ -1,0 +1,565 @@
+//! `cargo xtask eval`'s engine: every pair of a dataset through describe → FMR → match →
+//! estimate (→ refine) → metrics, with the descriptor cache, resumable JSON-lines results, the
+//! per-scene table and the FMR-against-τ2 plot (../shared/SPEC.md §4.1).
+//!
+//! Per pair, on the clouds the loader returns:
+//! 1. each fragment is voxelised with normals and described ([`crate::pipeline::prepare`],
+//!    the chosen [`AnyDescriptor`]), or read from the [`cache`];
+//! 2. **FMR**: `num_points` random points per cloud, mutual nearest neighbours in descriptor
+//!    space, inlier ratio at τ1 ([`msreg_bench::metrics::pair_match_stats`]);
+//! 3. the matcher draws the same subsets (same seed and sampling), so the estimator runs on
+//!    exactly the FMR matches, as in the paper;
+//! 4. RRE / RTE / success, the SRE on the sampled source points, and the official RR error
+//!    for non-consecutive pairs with a gt.info record.
+
+pub mod cache;
+pub mod results;
+
+use std::collections::{BTreeMap, HashSet};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context as _;
+use msreg_bench::datasets::{self, Dataset, EvalPair, Fragment, LoadOptions, PairList};
+use msreg_bench::metrics::{
+    FmrConfig, StageTimes, SuccessThresholds, information_error, pair_match_stats,
+    registration_errors, scaled_registration_error,
+};
+use msreg_bench::plot::{Curve, line_plot_svg};
+use msreg_bench::report::{PairResult, Summary, SummaryConfig, render_markdown, summarize};
+use msreg_geometry::matcher::{MatcherConfig, MutualMatcher};
+use msreg_geometry::ports::{
+    DescriptorExtractor as _, FeatureMatcher as _, Refiner as _, RobustEstimator as _,
+};
+use msreg_geometry::transform::matrix_rows;
+use msreg_geometry::{MatchedPoints, PointCloud};
+use msreg_robust::{Fgr, FgrConfig, Icp, IcpConfig, Teaser, TeaserConfig};
+use nalgebra::{Isometry3, Point3};
+use rand::SeedableRng as _;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+use crate::pipeline::{
+    AnyDescriptor, AnyEstimator, DescriptorChoice, NormalsTowards, PipelineConfig, auto_base_voxel,
+    classical_ransac, prepare,
+};
+use cache::CachedFragment;
+use results::{ResultWriter, read_finished};
+
+/// The robust estimator of an evaluation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EstimatorChoice {
+    /// Feature-matching RANSAC (1.5 FPFH voxels, edge-length and distance checks).
+    Ransac,
+    /// TEASER with the paper's settings (SPEC §4.2), the noise bound scaled to the data.
+    Teaser,
+    /// Fast Global Registration, TP3D's schedule.
+    Fgr,
+}
+
+impl EstimatorChoice {
+    /// The CLI name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Ransac => "ransac",
+            Self::Teaser => "teaser",
+            Self::Fgr => "fgr",
+        }
+    }
+}
+
+/// Everything an evaluation run depends on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalConfig {
+    /// The dataset family.
+    pub dataset: Dataset,
+    /// Its folder.
+    pub root: PathBuf,
+    /// Loader options (frame pairing, Fontana's local problems, the pair list).
+    pub load: LoadOptions,
+    /// The descriptor.
+    pub descriptor: DescriptorChoice,
+    /// The estimator.
+    pub estimator: EstimatorChoice,
+    /// Base voxel, metres; `None`: the dataset's default, else chosen per pair from the data.
+    pub base_voxel_m: Option<f32>,
+    /// Random points per cloud for FMR and matching (5000 in the paper).
+    pub num_points: usize,
+    /// τ1, metres (0.1 in the paper).
+    pub tau1_m: f64,
+    /// τ2 of the table (0.05 in the paper).
+    pub tau2: f64,
+    /// τ2 values of the FMR curve.
+    pub tau2_curve: Vec<f64>,
+    /// Success thresholds.
+    pub thresholds: SuccessThresholds,
+    /// Normal orientation.
+    pub normals_towards: NormalsTowards,
+    /// Point-to-plane ICP after the estimator (not in the paper's protocol).
+    pub refine: bool,
+    /// TEASER's noise bound, metres; `None`: 0.1 m scaled by `base voxel / 0.025`.
+    pub noise_bound_m: Option<f64>,
+    /// Seed of every random choice.
+    pub seed: u64,
+    /// Pairs evaluated at the same time (each pair also uses every thread inside).
+    pub jobs: usize,
+    /// Evaluate at most this many pairs (in dataset order), for quick looks.
+    pub max_pairs: Option<usize>,
+    /// The descriptor cache folder.
+    pub cache_dir: PathBuf,
+    /// The per-pair JSON-lines file (appended, and read back to resume).
+    pub json_path: PathBuf,
+    /// Draw a progress bar on stderr.
+    pub progress: bool,
+}
+
+impl EvalConfig {
+    /// The paper's protocol on `dataset` at `root`, FPFH + `estimator`, writing under
+    /// `out_dir` (`pairs.jsonl`, `cache/`).
+    pub fn paper(
+        dataset: Dataset,
+        root: &Path,
+        estimator: EstimatorChoice,
+        out_dir: &Path,
+    ) -> Self {
+        Self {
+            dataset,
+            root: root.to_path_buf(),
+            load: LoadOptions::standard(),
+            descriptor: DescriptorChoice::Fpfh,
+            estimator,
+            base_voxel_m: None,
+            num_points: 5000,
+            tau1_m: 0.1,
+            tau2: msreg_bench::metrics::PAPER_INLIER_RATIO_THRESHOLD,
+            tau2_curve: (0..=20).map(|i| f64::from(i) * 0.01).collect(),
+            thresholds: dataset.thresholds(),
+            normals_towards: if dataset == Dataset::Eth {
+                // Fontana's ETH clouds are in a common world frame, not their scanner's.
+                NormalsTowards::Centroid
+            } else {
+                NormalsTowards::Origin
+            },
+            refine: false,
+            noise_bound_m: None,
+            seed: 0,
+            jobs: 1,
+            max_pairs: None,
+            cache_dir: out_dir.join("cache"),
+            json_path: out_dir.join("pairs.jsonl"),
+            progress: false,
+        }
+    }
+
+    /// Every setting that changes a pair's result, as one string (the resume key).
+    pub fn fingerprint(&self) -> String {
+        format!(
+            "dataset={} descriptor={} estimator={} voxel={:?} points={} tau1={} rot<{} trans<{} \
+             normals={:?} refine={} noise_bound={:?} seed={}",
+            self.dataset.name(),
+            self.descriptor.name(),
+            self.estimator.name(),
+            self.base_voxel_m.or(self.dataset.default_base_voxel_m()),
+            self.num_points,
+            self.tau1_m,
+            self.thresholds.rotation_deg,
+            self.thresholds.translation_m,
+            self.normals_towards,
+            self.refine,
+            self.noise_bound_m,
+            self.seed
+        )
+    }
+}
+
+/// What a run produced.
+#[derive(Debug, Clone)]
+pub struct EvalReport {
+    /// The loader's pairs and skipped items.
+    pub list: PairList,
+    /// One result per evaluated pair, in dataset order (resumed ones included).
+    pub results: Vec<PairResult>,
+    /// Pairs that could not be evaluated (unreadable file, empty cloud), with the reason.
+    pub failed: Vec<(String, String)>,
+    /// How many results came from an earlier run.
+    pub resumed: usize,
+    /// The aggregated table (`None` when no pair was evaluated).
+    pub summary: Option<Summary>,
+    /// The Markdown report.
+    pub markdown: String,
+    /// The SVG plot of FMR against τ2.
+    pub svg: String,
+}
+
+/// Runs the evaluation `config` describes.
+///
+/// # Errors
+/// If the dataset cannot be loaded, the descriptor is unavailable, or the results file cannot
+/// be written. A pair that fails is reported in [`EvalReport::failed`], not an error.
+pub fn run(config: &EvalConfig) -> anyhow::Result<EvalReport> {
+    anyhow::ensure!(config.num_points > 0, "--points must be positive");
+    anyhow::ensure!(config.jobs > 0, "--jobs must be positive");
+    // Fail before any work when the descriptor is not available.
+    AnyDescriptor::new(&config.descriptor, &PipelineConfig::for_base_voxel(0.025, config.seed))?;
+    let list = datasets::load(config.dataset, &config.root, &config.load).with_context(|| {
+        format!("loading {} from {}", config.dataset.name(), config.root.display())
+    })?;
+    for s in &list.skipped {
+        tracing::debug!(scene = %s.scene, item = %s.item, reason = %s.reason, "skipped");
+    }
+    tracing::info!(pairs = list.pairs.len(), skipped = list.skipped.len(), "dataset loaded");
+    let pairs: Vec<&EvalPair> =
+        list.pairs.iter().take(config.max_pairs.unwrap_or(usize::MAX)).collect();
+
+    let fingerprint = config.fingerprint();
+    let (mut done, ignored) = read_finished(&config.json_path, &fingerprint)?;
+    if ignored > 0 {
+        tracing::warn!(ignored, file = %config.json_path.display(), "lines of another run (or unreadable) ignored");
+    }
+    let key = |p: &EvalPair| (p.scene.clone(), p.pair_id.clone());
+    let pending: Vec<&EvalPair> =
+        pairs.iter().copied().filter(|p| !done.contains_key(&key(p))).collect();
+    let resumed = pairs.len() - pending.len();
+    if resumed > 0 {
+        tracing::info!(resumed, "pairs already evaluated in an earlier run");
+    }
+
+    let writer = ResultWriter::open(&config.json_path, &fingerprint)?;
+    let bar = progress_bar(pending.len(), config.progress);
+    let mut failed = Vec::new();
+    // At most `jobs` pairs in flight bounds memory; each pair parallelises inside.
+    for chunk in pending.chunks(config.jobs) {
+        let outcomes: Vec<_> = chunk
+            .par_iter()
+            .map(|pair| {
+                let outcome = evaluate_pair(pair, config);
+                if let Ok(result) = &outcome {
+                    writer.append(result)?;
+                }
+                bar.inc(1);
+                anyhow::Ok((*pair, outcome))
+            })
+            .collect::<anyhow::Result<_>>()?;
+        for (pair, outcome) in outcomes {
+            match outcome {
+                Ok(result) => {
+                    done.insert(key(pair), result);
+                }
+                Err(e) => {
+                    tracing::warn!(scene = %pair.scene, pair = %pair.pair_id, "pair failed: {e:#}");
+                    failed.push((format!("{}/{}", pair.scene, pair.pair_id), format!("{e:#}")));
+                }
+            }
+        }
+    }
+    bar.finish_and_clear();
+
+    let results: Vec<PairResult> = pairs.iter().filter_map(|p| done.remove(&key(p))).collect();
+    let title = format!(
+        "{}: {} + {}{}",
+        config.dataset.name(),
+        config.descriptor.name(),
+        config.estimator.name(),
+        if config.refine { " + icp" } else { "" }
+    );
+    let (summary, markdown, svg) = report(&title, &list, &results, &failed, config)?;
+    Ok(EvalReport { list, results, failed, resumed, summary, markdown, svg })
+}
+
+fn progress_bar(len: usize, visible: bool) -> indicatif::ProgressBar {
+    if !visible {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(len as u64);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "{bar:40} {pos}/{len} pairs  elapsed {elapsed_precise}  ETA {eta_precise}",
+    ) {
+        bar.set_style(style);
+    }
+    bar
+}
+
+fn report(
+    title: &str,
+    list: &PairList,
+    results: &[PairResult],
+    failed: &[(String, String)],
+    config: &EvalConfig,
+) -> anyhow::Result<(Option<Summary>, String, String)> {
+    let mut skipped_per_scene = BTreeMap::new();
+    for s in &list.skipped {
+        *skipped_per_scene.entry(s.scene.clone()).or_insert(0) += 1;
+    }
+    let summary_config = SummaryConfig {
+        tau2: config.tau2,
+        tau2_curve: config.tau2_curve.clone(),
+        thresholds: config.thresholds,
+        skipped_per_scene,
+    };
+    let mut reasons: Vec<String> = list
+        .skipped
+        .iter()
+        .map(|s| skip_kind(&s.reason))
+        .collect::<HashSet<_>>()
+        .into_iter()
+        .collect();
+    reasons.sort();
+    let mut notes = format!(
+        "\n{} pairs evaluated, {} skipped by the loader ({}), {} failed.\n",
+        results.len(),
+        list.skipped.len(),
+        if reasons.is_empty() { "none".to_owned() } else { reasons.join("; ") },
+        failed.len()
+    );
+    for (pair, why) in failed {
+        notes += &format!("- failed {pair}: {why}\n");
+    }
+    if results.is_empty() {
+        return Ok((
+            None,
+            format!("### {title}\n\nNo pair was evaluated.\n{notes}"),
+            String::new(),
+        ));
+    }
+    let summary = summarize(results, summary_config)?;
+    let markdown = render_markdown(title, &summary) + &notes;
+    let curves = [
+        Curve {
+            label: "over pairs".into(),
+            points: summary.fmr_curve.iter().map(|p| (p.tau2, p.over_pairs)).collect(),
+        },
+        Curve {
+            label: "mean of scenes".into(),
+            points: summary.fmr_curve.iter().map(|p| (p.tau2, p.over_scenes)).collect(),
+        },
+    ];
+    let svg = line_plot_svg(
+        &format!("FMR against τ2 — {title}"),
+        "τ2 (inlier ratio threshold)",
+        "FMR",
+        &curves,
+    );
+    Ok((Some(summary), markdown, svg))
+}
+
+/// A short class of a skip reason for the notes ("fragment missing", "no gt.info").
+fn skip_kind(reason: &str) -> String {
+    if reason.contains("missing") { "files missing".into() } else { reason.to_owned() }
+}
+
+/// The base voxel of `pair`: the configured or dataset value, else chosen from both clouds.
+fn base_voxel(pair: &EvalPair, config: &EvalConfig) -> anyhow::Result<f32> {
+    if let Some(v) = config.base_voxel_m.or(config.dataset.default_base_voxel_m()) {
+        anyhow::ensure!(v.is_finite() && v > 0.0, "the base voxel must be positive, got {v}");
+        return Ok(v);
+    }
+    let factor = PipelineConfig::for_base_voxel(1.0, 0).fpfh_voxel_factor;
+    let src = datasets::load_fragment(&pair.src)?;
+    let tgt = datasets::load_fragment(&pair.tgt)?;
+    Ok(auto_base_voxel(&src, factor)?.max(auto_base_voxel(&tgt, factor)?))
+}
+
+/// The pipeline configuration of one pair.
+fn pipeline_config(config: &EvalConfig, base_voxel_m: f32) -> PipelineConfig {
+    let mut p = PipelineConfig::for_base_voxel(base_voxel_m, config.seed);
+    p.normals_towards = config.normals_towards;
+    p.refine = config.refine;
+    p.max_match_points = Some(config.num_points);
+    p
+}
+
+fn estimator(config: &EvalConfig, p: &PipelineConfig) -> anyhow::Result<AnyEstimator> {
+    let scale = f64::from(p.base_voxel_m) / 0.025;
+    Ok(match config.estimator {
+        EstimatorChoice::Ransac => AnyEstimator::Ransac(classical_ransac(p)?),
+        EstimatorChoice::Teaser => AnyEstimator::Teaser(Teaser::new(TeaserConfig {
+            noise_bound_m: config.noise_bound_m.unwrap_or(0.1 * scale),
+            ..TeaserConfig::paper_3dmatch()
+        })?),
+        EstimatorChoice::Fgr => AnyEstimator::Fgr(Fgr::new(FgrConfig {
+            inlier_distance_m: f64::from(p.ransac_distance_voxels * p.fpfh_voxel_m()),
+            ..FgrConfig::tp3d()
+        })?),
+    })
+}
+
+/// A fragment ready for matching, and what it cost.
+struct Described {
+    fragment: CachedFragment,
+    load_s: f64,
+    preprocess_s: f64,
+    describe_s: f64,
+    cached: bool,
+}
+
+fn cache_key(
+    config: &EvalConfig,
+    fragment: &Fragment,
+    p: &PipelineConfig,
+    descriptor: &AnyDescriptor,
+) -> String {
+    let applied = fragment.t_applied.map(|t| format!("{:?}", matrix_rows(&t))).unwrap_or_default();
+    format!(
+        "v1|{}|{}|{}|base_voxel_m={:?}|fpfh_factor={:?}|normal_radius_voxels={:?}|normals={:?}|{}",
+        config.dataset.name(),
+        fragment.source.path().display(),
+        applied,
+        p.base_voxel_m,
+        p.fpfh_voxel_factor,
+        p.normal_radius_voxels,
+        p.normals_towards,
+        descriptor.fingerprint()
+    )
+}
+
+fn describe(
+    fragment: &Fragment,
+    config: &EvalConfig,
+    p: &PipelineConfig,
+    descriptor: &AnyDescriptor,
+) -> anyhow::Result<Described> {
+    let key = cache_key(config, fragment, p, descriptor);
+    if let Some(hit) = cache::load(&config.cache_dir, &key) {
+        return Ok(Described {
+            fragment: hit,
+            load_s: 0.0,
+            preprocess_s: 0.0,
+            describe_s: 0.0,
+            cached: true,
+        });
+    }
+    let clock = Instant::now();
+    let cloud = datasets::load_fragment(fragment)
+        .with_context(|| format!("fragment {}", fragment.source.path().display()))?;
+    let load_s = clock.elapsed().as_secs_f64();
+    let clock = Instant::now();
+    let prepared =
+        prepare(&cloud, p).with_context(|| format!("preparing fragment {}", fragment.id))?;
+    let preprocess_s = clock.elapsed().as_secs_f64();
+    let clock = Instant::now();
+    let descriptors = descriptor.describe(&prepared.coarse)?;
+    let describe_s = clock.elapsed().as_secs_f64();
+    let fragment = CachedFragment { prepared, descriptors };
+    cache::store(&config.cache_dir, &key, &fragment)?;
+    Ok(Described { fragment, load_s, preprocess_s, describe_s, cached: false })
+}
+
+fn positions_f64(cloud: &PointCloud) -> Vec<Point3<f64>> {
+    (0..cloud.len()).map(|i| cloud.position_f64(i)).collect()
+}
+
+/// Evaluates one pair.
+///
+/// # Errors
+/// If a fragment cannot be read or prepared, or a metric rejects its input (an empty cloud).
+/// An estimator that fails, or gets too few matches, is a failed registration, not an error.
+pub fn evaluate_pair(pair: &EvalPair, config: &EvalConfig) -> anyhow::Result<PairResult> {
+    let start = Instant::now();
+    let p = pipeline_config(config, base_voxel(pair, config)?);
+    let descriptor = AnyDescriptor::new(&config.descriptor, &p)?;
+    let src = describe(&pair.src, config, &p, &descriptor)?;
+    let tgt = describe(&pair.tgt, config, &p, &descriptor)?;
+    let (src_c, tgt_c) = (&src.fragment.prepared.coarse, &tgt.fragment.prepared.coarse);
+    let (src_pts, tgt_pts) = (positions_f64(src_c), positions_f64(tgt_c));
+
+    let clock = Instant::now();
+    let fmr_config = FmrConfig {
+        num_points: config.num_points,
+        inlier_threshold_m: config.tau1_m,
+        seed: config.seed,
+    };
+    let stats = pair_match_stats(
+        &src_pts,
+        &src.fragment.descriptors,
+        &tgt_pts,
+        &tgt.fragment.descriptors,
+        &pair.t_tgt_from_src,
+        &fmr_config,
+    )?;
+    let fmr_s = clock.elapsed().as_secs_f64();
+
+    let clock = Instant::now();
+    let matcher = MutualMatcher::new(MatcherConfig {
+        max_points: Some(config.num_points),
+        mutual: true,
+        seed: config.seed,
+    });
+    let correspondences =
+        matcher.match_features(&src.fragment.descriptors, &tgt.fragment.descriptors)?;
+    let matches = MatchedPoints::from_correspondences(src_c, tgt_c, &correspondences)?;
+    let match_s = clock.elapsed().as_secs_f64();
+
+    let clock = Instant::now();
+    let (mut t_est, mut valid, mut n_inliers) = (Isometry3::identity(), false, 0);
+    match estimator(config, &p)?.estimate(&matches) {
+        Ok(e) => {
+            valid = e.valid && e.inliers.len() >= p.min_inliers;
+            n_inliers = e.inliers.len();
+            t_est = e.t_tgt_from_src;
+        }
+        Err(e) => tracing::debug!(scene = %pair.scene, pair = %pair.pair_id, "estimator: {e}"),
+    }
+    let estimate_s = clock.elapsed().as_secs_f64();
+
+    let clock = Instant::now();
+    if config.refine && valid {
+        let icp =
+            Icp::new(IcpConfig::point_to_plane(f64::from(p.icp_distance_voxels * p.base_voxel_m)))?;
+        let r = icp.refine(&src.fragment.prepared.fine, &tgt.fragment.prepared.fine, &t_est)?;
+        t_est = r.t_tgt_from_src;
+    }
+    let refine_s = clock.elapsed().as_secs_f64();
+
+    let errors = registration_errors(&t_est, &pair.t_tgt_from_src, &config.thresholds);
+    let sample = sre_sample(&src_pts, config.num_points, config.seed);
+    let sre = scaled_registration_error(&sample, &t_est, &pair.t_tgt_from_src)?;
+    let rr_error = match (&pair.information, pair.consecutive) {
+        (Some(info), false) => Some(information_error(&t_est, &pair.t_tgt_from_src, info)?),
+        _ => None,
+    };
+    let times = StageTimes {
+        load_s: src.load_s + tgt.load_s,
+        preprocess_s: src.preprocess_s + tgt.preprocess_s,
+        describe_s: src.describe_s + tgt.describe_s,
+        fmr_s,
+        match_s,
+        estimate_s,
+        refine_s,
+        total_s: start.elapsed().as_secs_f64(),
+    };
+    Ok(PairResult {
+        scene: pair.scene.clone(),
+        pair_id: pair.pair_id.clone(),
+        src: pair.src.id.clone(),
+        tgt: pair.tgt.id.clone(),
+        consecutive: pair.consecutive,
+        n_src: src_c.len(),
+        n_tgt: tgt_c.len(),
+        fmr_matches: stats.matches,
+        fmr_inliers: stats.inliers,
+        inlier_ratio: stats.inlier_ratio,
+        n_correspondences: matches.len(),
+        n_inliers,
+        valid,
+        t_tgt_from_src: matrix_rows(&t_est),
+        rre_deg: errors.rre_deg,
+        rte_m: errors.rte_m,
+        success: errors.success,
+        sre,
+        rr_error,
+        times,
+        cached_descriptors: src.cached && tgt.cached,
+    })
+}
+
+/// The SRE's sample: `n` random source points (all when there are fewer), from its own seeded
+/// generator.
+fn sre_sample(points: &[Point3<f64>], n: usize, seed: u64) -> Vec<Point3<f64>> {
+    if points.len() <= n {
+        return points.to_vec();
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5e5e);
+    let mut ids = rand::seq::index::sample(&mut rng, points.len(), n).into_vec();
+    ids.sort_unstable();
+    ids.into_iter().map(|i| points[i]).collect()
+}

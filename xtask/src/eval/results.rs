@@ -1,0 +1,96 @@
+//! Per-pair results as JSON lines, appended as pairs finish, and read back on a re-run so
+//! that finished pairs are skipped.
+//!
+//! Each line is `{"run": <fingerprint>, "result": <PairResult>}`; the fingerprint names every
+//! setting that changes a result, so lines of another configuration in the same file are
+//! ignored, not mixed in. A line cut by an interruption does not parse and is ignored too.
+
+use std::collections::HashMap;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use anyhow::Context as _;
+use msreg_bench::report::PairResult;
+
+#[derive(serde::Serialize, serde::Deserialize)]
+struct Line {
+    run: String,
+    result: PairResult,
+}
+
+/// Finished results by `(scene, pair_id)`.
+pub type Finished = HashMap<(String, String), PairResult>;
+
+/// The results already in `path` for the run `fingerprint`, by `(scene, pair_id)`, and the
+/// number of lines ignored (another run, or unreadable).
+///
+/// # Errors
+/// If the file exists but cannot be read.
+pub fn read_finished(path: &Path, fingerprint: &str) -> anyhow::Result<(Finished, usize)> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((HashMap::new(), 0)),
+        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+    };
+    let mut done = HashMap::new();
+    let mut ignored = 0;
+    for line in text.lines().filter(|l| !l.trim().is_empty()) {
+        match serde_json::from_str::<Line>(line) {
+            Ok(l) if l.run == fingerprint => {
+                done.insert((l.result.scene.clone(), l.result.pair_id.clone()), l.result);
+            }
+            _ => ignored += 1,
+        }
+    }
+    Ok((done, ignored))
+}
+
+/// Appends results to a JSON-lines file, one flushed line per pair, from any thread.
+#[derive(Debug)]
+pub struct ResultWriter {
+    path: PathBuf,
+    fingerprint: String,
+    file: Mutex<std::fs::File>,
+}
+
+impl ResultWriter {
+    /// Opens `path` for appending (creating it and its folder), first ending a line an
+    /// interruption left unfinished.
+    ///
+    /// # Errors
+    /// If the file cannot be opened.
+    pub fn open(path: &Path, fingerprint: &str) -> anyhow::Result<Self> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        let unfinished =
+            std::fs::read(path).ok().is_some_and(|b| !b.is_empty() && !b.ends_with(b"\n"));
+        let mut file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .with_context(|| format!("opening {}", path.display()))?;
+        if unfinished {
+            file.write_all(b"\n")?;
+        }
+        Ok(Self {
+            path: path.to_path_buf(),
+            fingerprint: fingerprint.to_owned(),
+            file: Mutex::new(file),
+        })
+    }
+
+    /// Appends one result.
+    ///
+    /// # Errors
+    /// If it cannot be serialised or written.
+    pub fn append(&self, result: &PairResult) -> anyhow::Result<()> {
+        let line =
+            serde_json::to_string(&Line { run: self.fingerprint.clone(), result: result.clone() })?;
+        let mut file = self.file.lock().map_err(|_| anyhow::anyhow!("result writer poisoned"))?;
+        writeln!(file, "{line}").with_context(|| format!("writing {}", self.path.display()))?;
+        file.flush()?;
+        Ok(())
+    }
+}

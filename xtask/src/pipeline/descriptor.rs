@@ -1,0 +1,119 @@
+//! The descriptor chosen at run time (`--descriptor`), behind the
+//! [`DescriptorExtractor`] port: one enum arm per adapter, so a new descriptor (the learned
+//! MS-SVConv from `msreg-model`) is one arm in [`AnyDescriptor`] and one in
+//! [`AnyDescriptor::new`].
+
+use std::path::PathBuf;
+
+use msreg_geometry::fpfh::Fpfh;
+use msreg_geometry::ports::DescriptorExtractor;
+use msreg_geometry::{Descriptors, PointCloud};
+
+use super::{PipelineConfig, classical};
+
+/// What the user asked for.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum DescriptorChoice {
+    /// FPFH at the pipeline's FPFH voxel.
+    Fpfh,
+    /// The learned MS-SVConv descriptor with weights from `model`.
+    Msvconv {
+        /// The weights file.
+        model: PathBuf,
+    },
+}
+
+impl DescriptorChoice {
+    /// The CLI name.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Fpfh => "fpfh",
+            Self::Msvconv { .. } => "msvconv",
+        }
+    }
+}
+
+/// A descriptor extractor chosen at run time.
+#[derive(Debug, Clone)]
+pub enum AnyDescriptor {
+    /// Fast Point Feature Histograms (33-d), configured by the classical pipeline.
+    Fpfh(Fpfh),
+}
+
+impl AnyDescriptor {
+    /// The extractor `choice` names, with the parameters `config` derives (FPFH's radius is 5
+    /// FPFH voxels).
+    ///
+    /// # Errors
+    /// For `msvconv`, which this build does not have yet; for an invalid configuration.
+    pub fn new(choice: &DescriptorChoice, config: &PipelineConfig) -> anyhow::Result<Self> {
+        match choice {
+            DescriptorChoice::Fpfh => Ok(Self::Fpfh(classical(config)?.extractor)),
+            DescriptorChoice::Msvconv { model } => anyhow::bail!(
+                "msvconv descriptor not available in this build yet (model {})",
+                model.display()
+            ),
+        }
+    }
+
+    /// The descriptor's name and every parameter that changes its output, as one stable
+    /// string (part of the descriptor cache key).
+    pub fn fingerprint(&self) -> String {
+        match self {
+            Self::Fpfh(f) => format!(
+                "fpfh(radius_m={:?},max_neighbors={})",
+                f.config().radius_m,
+                f.config().max_neighbors
+            ),
+        }
+    }
+}
+
+/// The error of any descriptor adapter, type-erased (each adapter keeps its own enum).
+#[derive(Debug)]
+pub struct DescriptorError(Box<dyn std::error::Error + Send + Sync>);
+
+impl std::fmt::Display for DescriptorError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl std::error::Error for DescriptorError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        self.0.source()
+    }
+}
+
+impl DescriptorExtractor for AnyDescriptor {
+    type Error = DescriptorError;
+
+    fn name(&self) -> &str {
+        match self {
+            Self::Fpfh(f) => f.name(),
+        }
+    }
+
+    fn describe(&self, cloud: &PointCloud) -> Result<Descriptors, Self::Error> {
+        match self {
+            Self::Fpfh(f) => f.describe(cloud).map_err(|e| DescriptorError(Box::new(e))),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn msvconv_is_a_clear_error_and_fpfh_has_a_stable_fingerprint() {
+        let config = PipelineConfig::for_base_voxel(0.025, 0);
+        let err = AnyDescriptor::new(&DescriptorChoice::Msvconv { model: "m.bin".into() }, &config)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("msvconv descriptor not available in this build yet"), "{err}");
+        let fpfh = AnyDescriptor::new(&DescriptorChoice::Fpfh, &config).unwrap();
+        assert_eq!(fpfh.name(), "fpfh");
+        assert_eq!(fpfh.fingerprint(), "fpfh(radius_m=0.25,max_neighbors=100)");
+    }
+}
