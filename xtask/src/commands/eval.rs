@@ -85,13 +85,13 @@ pub(crate) struct EvalArgs {
     /// Output folder: descriptor cache, default JSON / Markdown / SVG paths.
     #[arg(long, default_value = "target/eval")]
     out: PathBuf,
-    /// Per-pair JSON lines (default OUT/<dataset>-<descriptor>-<estimator>.jsonl).
+    /// Per-pair JSON lines (default OUT/<dataset>-<root>-<descriptor>-<estimator>.jsonl).
     #[arg(long)]
     json: Option<PathBuf>,
-    /// The Markdown table (default OUT/<dataset>-<descriptor>-<estimator>.md).
+    /// The Markdown table (default OUT/<dataset>-<root>-<descriptor>-<estimator>.md).
     #[arg(long)]
     markdown: Option<PathBuf>,
-    /// The SVG plot of FMR against τ2 (default OUT/<dataset>-<descriptor>-<estimator>-fmr.svg).
+    /// The SVG plot of FMR against τ2 (default OUT/<dataset>-<root>-<descriptor>-<estimator>-fmr.svg).
     #[arg(long)]
     svg: Option<PathBuf>,
     /// No progress bar.
@@ -199,17 +199,23 @@ fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
     c.seed = args.seed;
     c.jobs = args.jobs.unwrap_or_else(|| (rayon::current_num_threads() / 2).max(1));
     c.max_pairs = args.max_pairs;
-    let stem = format!("{}-{}-{}", dataset.name(), c.descriptor.name(), estimator.name());
+    let stem = stem(&c);
     c.json_path = args.json.clone().unwrap_or_else(|| args.out.join(format!("{stem}.jsonl")));
     c.cache_dir = args.out.join("cache");
     c.progress = !args.quiet;
     Ok(c)
 }
 
+/// The default name of a run's files: `<dataset>-<root folder>-<descriptor>-<estimator>`.
+fn stem(c: &EvalConfig) -> String {
+    let root = c.root.file_name().map_or_else(|| "root".into(), |n| n.to_string_lossy());
+    format!("{}-{root}-{}-{}", c.dataset.name(), c.descriptor.name(), c.estimator.name())
+}
+
 pub(crate) fn run_command(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     let c = config(args)?;
     let report = run(&c)?;
-    let stem = format!("{}-{}-{}", c.dataset.name(), c.descriptor.name(), c.estimator.name());
+    let stem = stem(&c);
     let md_path = args.markdown.clone().unwrap_or_else(|| args.out.join(format!("{stem}.md")));
     let svg_path = args.svg.clone().unwrap_or_else(|| args.out.join(format!("{stem}-fmr.svg")));
     for (path, text) in [(&md_path, &report.markdown), (&svg_path, &report.svg)] {

@@ -15,7 +15,7 @@
 pub mod cache;
 pub mod results;
 
-use std::collections::{BTreeMap, HashSet};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -256,8 +256,9 @@ pub fn run(config: &EvalConfig) -> anyhow::Result<EvalReport> {
 
     let results: Vec<PairResult> = pairs.iter().filter_map(|p| done.remove(&key(p))).collect();
     let title = format!(
-        "{}: {} + {}{}",
+        "{} ({}): {} + {}{}",
         config.dataset.name(),
+        config.root.display(),
         config.descriptor.name(),
         config.estimator.name(),
         if config.refine { " + icp" } else { "" }
@@ -296,14 +297,11 @@ fn report(
         thresholds: config.thresholds,
         skipped_per_scene,
     };
-    let mut reasons: Vec<String> = list
-        .skipped
-        .iter()
-        .map(|s| skip_kind(&s.reason))
-        .collect::<HashSet<_>>()
-        .into_iter()
-        .collect();
-    reasons.sort();
+    let mut classes: BTreeMap<String, usize> = BTreeMap::new();
+    for skipped in &list.skipped {
+        *classes.entry(skip_kind(&skipped.item, &skipped.reason)).or_insert(0) += 1;
+    }
+    let reasons: Vec<String> = classes.iter().map(|(kind, n)| format!("{kind}: {n}")).collect();
     let mut notes = format!(
         "\n{} pairs evaluated, {} skipped by the loader ({}), {} failed.\n",
         results.len(),
@@ -342,9 +340,14 @@ fn report(
     Ok((Some(summary), markdown, svg))
 }
 
-/// A short class of a skip reason for the notes ("fragment missing", "no gt.info").
-fn skip_kind(reason: &str) -> String {
-    if reason.contains("missing") { "files missing".into() } else { reason.to_owned() }
+/// A class of skipped items for the notes under the table.
+fn skip_kind(item: &str, reason: &str) -> String {
+    match item {
+        "scene" | "sequence" if reason.starts_with("no folder") => "scenes without a folder".into(),
+        "scene" | "sequence" => format!("unusable sequences ({reason})"),
+        _ if reason.contains("missing") => "pairs or frames with a missing file".into(),
+        _ => format!("{item}: {reason}"),
+    }
 }
 
 /// The base voxel of `pair`: the configured or dataset value, else chosen from both clouds.
@@ -400,9 +403,10 @@ fn cache_key(
 ) -> String {
     let applied = fragment.t_applied.map(|t| format!("{:?}", matrix_rows(&t))).unwrap_or_default();
     format!(
-        "v1|{}|{}|{}|base_voxel_m={:?}|fpfh_factor={:?}|normal_radius_voxels={:?}|normals={:?}|{}",
+        "v1|{}|{:?}|{}|base_voxel_m={:?}|fpfh_factor={:?}|normal_radius_voxels={:?}|normals={:?}|{}",
         config.dataset.name(),
-        fragment.source.path().display(),
+        // The whole source: a depth frame's intrinsics and scale change its points.
+        fragment.source,
         applied,
         p.base_voxel_m,
         p.fpfh_voxel_factor,
@@ -533,6 +537,7 @@ pub fn evaluate_pair(pair: &EvalPair, config: &EvalConfig) -> anyhow::Result<Pai
         src: pair.src.id.clone(),
         tgt: pair.tgt.id.clone(),
         consecutive: pair.consecutive,
+        voxel_m: p.base_voxel_m,
         n_src: src_c.len(),
         n_tgt: tgt_c.len(),
         fmr_matches: stats.matches,

@@ -23,6 +23,8 @@ pub struct PairResult {
     pub tgt: String,
     /// Whether the fragments are consecutive (left out of the official recall).
     pub consecutive: bool,
+    /// The base voxel the pair was processed at, metres (descriptors at twice it).
+    pub voxel_m: f32,
     /// Points of the source cloud the descriptors were computed on.
     pub n_src: usize,
     /// Points of the target cloud the descriptors were computed on.

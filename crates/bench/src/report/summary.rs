@@ -71,7 +71,7 @@ pub struct Summary {
     pub scenes: Vec<Row>,
     /// Every pair pooled.
     pub all_pairs: Row,
-    /// The mean of the scene rows, column by column (a count column is the sum).
+    /// The mean of the scene rows, column by column (the count columns are the totals).
     pub mean_of_scenes: Row,
     /// FMR against τ2.
     pub fmr_curve: Vec<FmrPoint>,
@@ -106,14 +106,14 @@ fn row(label: &str, results: &[&PairResult], tau2: f64, skipped: usize) -> Resul
     })
 }
 
-fn mean_row(rows: &[Row]) -> Row {
+fn mean_row(rows: &[Row], all: &Row) -> Row {
     let n = rows.len() as f64;
     let mean = |f: fn(&Row) -> f64| rows.iter().map(f).sum::<f64>() / n;
     let rr: Vec<f64> = rows.iter().filter_map(|r| r.registration_recall).collect();
     Row {
         label: "mean of scenes".into(),
-        pairs: rows.iter().map(|r| r.pairs).sum(),
-        skipped: rows.iter().map(|r| r.skipped).sum(),
+        pairs: all.pairs,
+        skipped: all.skipped,
         fmr: mean(|r| r.fmr),
         inlier_ratio: mean(|r| r.inlier_ratio),
         sre_median: mean(|r| r.sre_median),
@@ -148,7 +148,7 @@ pub fn summarize(results: &[PairResult], config: SummaryConfig) -> Result<Summar
         .collect::<Result<_>>()?;
     let all: Vec<&PairResult> = results.iter().collect();
     let all_pairs = row("all pairs", &all, config.tau2, config.skipped_per_scene.values().sum())?;
-    let mean_of_scenes = mean_row(&scenes);
+    let mean_of_scenes = mean_row(&scenes, &all_pairs);
     let per_scene_ratios: Vec<Vec<f64>> =
         by_scene.values().map(|rs| rs.iter().map(|r| r.inlier_ratio).collect()).collect();
     let fmr_curve = config
@@ -186,6 +186,7 @@ mod tests {
             src: "1".into(),
             tgt: "0".into(),
             consecutive: false,
+            voxel_m: 0.025,
             n_src: 10,
             n_tgt: 10,
             fmr_matches: 100,
