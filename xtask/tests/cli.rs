@@ -1,5 +1,5 @@
 //! The CLI contract of `cargo xtask register`: one JSON object with `--json`, exit status 0 /
-//! 1 / 2, errors naming the file.
+//! 1 / 2, errors naming the file; and of `cargo xtask eval`: the files it writes, resuming.
 #![allow(
     clippy::unwrap_used,
     clippy::print_stderr,
@@ -217,4 +217,47 @@ fn register_with_teaser_and_fgr_reports_stage_inliers() {
             assert!(v["eval"]["rre_deg"].as_f64().unwrap() < 5.0, "{v}");
         }
     }
+}
+
+/// `cargo xtask eval` end to end through the CLI: a one-pair list, the files it writes, the
+/// resume on a second run, and the clear error for the descriptor this build lacks.
+#[test]
+fn eval_writes_table_plot_and_json_lines_and_resumes() {
+    let dir = scratch("eval");
+    write_pair(&dir);
+    std::fs::write(dir.join("pairs.txt"), "demo src.ply tgt.ply gt.txt\n").unwrap();
+    let out = dir.join("out");
+    let args = |extra: &[&str]| {
+        let mut a: Vec<std::ffi::OsString> =
+            ["eval", "--dataset", "pairs", "--voxel", "0.025", "--quiet"]
+                .iter()
+                .map(Into::into)
+                .collect();
+        a.extend(["--root".into(), dir.clone().into_os_string()]);
+        a.extend(["--out".into(), out.clone().into_os_string()]);
+        a.extend(extra.iter().map(Into::into));
+        a
+    };
+    let run = |extra: &[&str]| {
+        let a = args(extra);
+        xtask(&a.iter().map(std::ffi::OsString::as_os_str).collect::<Vec<_>>())
+    };
+    let list = dir.join("pairs.txt");
+    let o = run(&["--pairs", list.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("| demo | 1 | 0 |"), "{stdout}");
+    let stem = format!("pairs-{}-fpfh-ransac", dir.file_name().unwrap().to_string_lossy());
+    for ext in [".md", "-fmr.svg", ".jsonl"] {
+        assert!(out.join(format!("{stem}{ext}")).is_file(), "{stem}{ext}");
+    }
+    let o = run(&["--pairs", list.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("(1 resumed)"));
+
+    let o =
+        run(&["--pairs", list.to_str().unwrap(), "--descriptor", "msvconv", "--model", "m.bin"]);
+    assert_eq!(o.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("msvconv descriptor not available in this build yet"), "{stderr}");
+    std::fs::remove_dir_all(&dir).unwrap();
 }
