@@ -94,3 +94,64 @@ impl ResultWriter {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use msreg_bench::metrics::StageTimes;
+
+    use super::*;
+
+    fn result(pair_id: &str) -> PairResult {
+        PairResult {
+            scene: "s".into(),
+            pair_id: pair_id.into(),
+            src: "1".into(),
+            tgt: "0".into(),
+            consecutive: true,
+            voxel_m: 0.025,
+            n_src: 1,
+            n_tgt: 1,
+            fmr_matches: 1,
+            fmr_inliers: 1,
+            inlier_ratio: 1.0,
+            n_correspondences: 1,
+            n_inliers: 1,
+            valid: true,
+            t_tgt_from_src: [
+                [1.0, 0.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0, 0.0],
+                [0.0, 0.0, 1.0, 0.0],
+                [0.0; 4],
+            ],
+            rre_deg: 0.0,
+            rte_m: 0.0,
+            success: true,
+            sre: 0.0,
+            rr_error: Some(0.01),
+            times: StageTimes::default(),
+            cached_descriptors: false,
+        }
+    }
+
+    /// An interrupted run leaves a cut last line: it is ignored on reading, the next append
+    /// starts a fresh line, and lines of another run are not mixed in.
+    #[test]
+    fn resumes_past_a_cut_line_and_other_runs() {
+        let dir = std::env::temp_dir().join(format!("msreg-results-test-{}", std::process::id()));
+        let path = dir.join("r.jsonl");
+        let _ = std::fs::remove_dir_all(&dir);
+        ResultWriter::open(&path, "run a").unwrap().append(&result("1")).unwrap();
+        ResultWriter::open(&path, "run b").unwrap().append(&result("2")).unwrap();
+        let mut text = std::fs::read_to_string(&path).unwrap();
+        text.push_str("{\"run\":\"run a\",\"result\":{\"scene\":\"s\",\"pa");
+        std::fs::write(&path, text).unwrap();
+        let (done, ignored) = read_finished(&path, "run a").unwrap();
+        assert_eq!((done.len(), ignored), (1, 2));
+        assert_eq!(done[&("s".to_owned(), "1".to_owned())], result("1"));
+        ResultWriter::open(&path, "run a").unwrap().append(&result("3")).unwrap();
+        let (done, ignored) = read_finished(&path, "run a").unwrap();
+        assert_eq!((done.len(), ignored), (2, 2));
+        assert!(read_finished(&dir.join("absent.jsonl"), "run a").unwrap().0.is_empty());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
