@@ -1,5 +1,5 @@
 //! The CLI contract of `cargo xtask register`: one JSON object with `--json`, exit status 0 /
-//! 1 / 2, errors naming the file.
+//! 1 / 2, errors naming the file; and of `cargo xtask eval`: the files it writes, resuming.
 #![allow(
     clippy::unwrap_used,
     clippy::print_stderr,
@@ -281,4 +281,83 @@ fn register_with_a_learned_model_file() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--model"));
+}
+
+/// `cargo xtask eval` end to end through the CLI: a one-pair list, the files it writes, the
+/// resume on a second run, and the clear error for the descriptor this build lacks.
+#[test]
+fn eval_writes_table_plot_and_json_lines_and_resumes() {
+    let dir = scratch("eval");
+    write_pair(&dir);
+    std::fs::write(dir.join("pairs.txt"), "demo src.ply tgt.ply gt.txt\n").unwrap();
+    let out = dir.join("out");
+    let args = |extra: &[&str]| {
+        let mut a: Vec<std::ffi::OsString> =
+            ["eval", "--dataset", "pairs", "--voxel", "0.025", "--quiet"]
+                .iter()
+                .map(Into::into)
+                .collect();
+        a.extend(["--root".into(), dir.clone().into_os_string()]);
+        a.extend(["--out".into(), out.clone().into_os_string()]);
+        a.extend(extra.iter().map(Into::into));
+        a
+    };
+    let run = |extra: &[&str]| {
+        let a = args(extra);
+        xtask(&a.iter().map(std::ffi::OsString::as_os_str).collect::<Vec<_>>())
+    };
+    let list = dir.join("pairs.txt");
+    let o = run(&["--pairs", list.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("| demo | 1 | 0 |"), "{stdout}");
+    let stem = format!("pairs-{}-fpfh-ransac", dir.file_name().unwrap().to_string_lossy());
+    for ext in [".md", "-fmr.svg", ".jsonl"] {
+        assert!(out.join(format!("{stem}{ext}")).is_file(), "{stem}{ext}");
+    }
+    let o = run(&["--pairs", list.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("(1 resumed)"));
+
+    let o =
+        run(&["--pairs", list.to_str().unwrap(), "--descriptor", "msvconv", "--model", "m.bin"]);
+    assert_eq!(o.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("m.bin"), "{stderr}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn train_writes_a_self_describing_model_and_resumes() {
+    let dir = scratch("train");
+    let config = dir.join("tiny.toml");
+    std::fs::write(
+        &config,
+        "name = \"tiny\"\ngrid_sizes_m = [0.06, 0.12]\nwidth = 0.125\n",
+    )
+    .unwrap();
+    let (ckpt, out) = (dir.join("run.ckpt"), dir.join("tiny.safetensors"));
+    let train = |extra: &[&str]| {
+        let mut a: Vec<std::ffi::OsString> = ["train", "--preset", "modelnet", "--shapes", "4"]
+            .iter()
+            .map(Into::into)
+            .collect();
+        a.extend(["--batch", "1", "--val-pairs", "1", "--validate-every", "2"].map(Into::into));
+        a.extend(["--checkpoint".into(), ckpt.clone().into_os_string()]);
+        a.extend(["--out".into(), out.clone().into_os_string()]);
+        a.extend(extra.iter().map(Into::into));
+        xtask(&a.iter().map(std::ffi::OsString::as_os_str).collect::<Vec<_>>())
+    };
+    let o = train(&["--config", config.to_str().unwrap(), "--steps", "2"]);
+    assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+    let o = train(&["--resume", "--steps", "3"]);
+    assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+    let info = xtask(&["model-info".as_ref(), "--model".as_ref(), out.as_os_str(), "--json".as_ref()]);
+    let report: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    assert_eq!(report["name"], "tiny");
+    assert_eq!(report["provenance"]["steps"], 3, "{report}");
+    assert!(report["provenance"]["metrics"]["val_mean_inlier_ratio"].is_number(), "{report}");
+    assert!(report["provenance"]["training_data"][0].as_str().unwrap().contains("procedural"));
+    let o = train(&["--steps", "1"]);
+    assert_eq!(o.status.code(), Some(2), "no --config, --init or --resume is a usage error");
+    std::fs::remove_dir_all(&dir).unwrap();
 }

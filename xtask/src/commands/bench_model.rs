@@ -300,7 +300,10 @@ fn worker(args: &ModelBenchArgs) -> anyhow::Result<ExitCode> {
     };
     let mut sorted = times.clone();
     sorted.sort_by(f64::total_cmp);
-    let median = sorted[sorted.len() / 2];
+    // Python's statistics.median (the peer's): the mean of the middle two for an even count.
+    let mid = sorted.len() / 2;
+    let median =
+        if sorted.len() % 2 == 0 { (sorted[mid - 1] + sorted[mid]) / 2.0 } else { sorted[mid] };
     println!(
         "{}",
         json!({

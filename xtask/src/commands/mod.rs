@@ -5,9 +5,11 @@ use std::path::{Path, PathBuf};
 pub(crate) mod bench;
 pub(crate) mod bench_model;
 pub(crate) mod demo;
+pub(crate) mod eval;
 pub(crate) mod fixtures;
 pub(crate) mod model_info;
 pub(crate) mod register;
+pub(crate) mod train;
 pub(crate) mod udge_preview;
 
 /// The repository root: xtask lives one level below it.

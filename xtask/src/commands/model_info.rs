@@ -14,10 +14,9 @@ use serde_json::json;
 
 /// Arguments of `model-info`.
 #[derive(Debug, Args)]
-#[group(required = true, multiple = false)]
 pub(crate) struct ModelInfoArgs {
     /// A model configuration (TOML, as under configs/model/).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "model")]
     config: Option<PathBuf>,
     /// A model file (safetensors written by msreg).
     #[arg(long)]

@@ -234,7 +234,7 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
         None => classical_with(&config, estimator)?,
         Some(extractor) => {
             config.describe_at = DescribeAt::BaseGrid;
-            learned_with(&config, extractor, estimator)?
+            learned_with(&config, extractor, args.model.clone().unwrap_or_default(), estimator)?
         }
     };
     let descriptor_name = pipeline.extractor.name().to_string();

@@ -3,6 +3,7 @@
 
 mod auto_voxel;
 mod config;
+mod descriptor;
 
 use std::time::Instant;
 
@@ -16,13 +17,14 @@ use msreg_geometry::ports::{
 };
 use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
 use msreg_geometry::voxel::{VoxelMode, voxelize};
-use msreg_geometry::{Descriptors, MatchedPoints, PointCloud};
+use msreg_geometry::{MatchedPoints, PointCloud};
 use msreg_model::MsSvConvExtractor;
 use msreg_robust::{Fgr, Icp, IcpConfig, Ransac, RansacConfig, Teaser};
 use nalgebra::{Isometry3, Point3};
 
 pub use auto_voxel::auto_base_voxel;
 pub use config::{DescribeAt, NormalsTowards, PipelineConfig};
+pub use descriptor::{AnyDescriptor, DescriptorChoice, DescriptorError, model_grids};
 
 /// Wall time of each stage, seconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
@@ -216,34 +218,6 @@ impl RobustEstimator for AnyEstimator {
     }
 }
 
-/// A descriptor chosen at run time (the CLI's `--descriptor`); both report
-/// `msreg_model::Error`, which wraps the geometry crate's errors.
-#[derive(Debug, Clone)]
-pub enum AnyDescriptor {
-    /// FPFH on the FPFH grid.
-    Fpfh(Fpfh),
-    /// The learned MS-SVConv descriptor on the base grid (boxed: the network is large).
-    MsSvConv(Box<MsSvConvExtractor>),
-}
-
-impl DescriptorExtractor for AnyDescriptor {
-    type Error = msreg_model::Error;
-
-    fn name(&self) -> &str {
-        match self {
-            Self::Fpfh(d) => d.name(),
-            Self::MsSvConv(d) => d.name(),
-        }
-    }
-
-    fn describe(&self, cloud: &PointCloud) -> Result<Descriptors, Self::Error> {
-        match self {
-            Self::Fpfh(d) => Ok(d.describe(cloud)?),
-            Self::MsSvConv(d) => d.describe(cloud),
-        }
-    }
-}
-
 /// The pipeline with descriptor and estimator chosen at run time.
 pub type ConfigurablePipeline = Pipeline<AnyDescriptor, MutualMatcher, AnyEstimator, Icp>;
 
@@ -267,6 +241,7 @@ pub fn classical_with(
 pub fn learned_with(
     config: &PipelineConfig,
     extractor: MsSvConvExtractor,
+    model: std::path::PathBuf,
     estimator: AnyEstimator,
 ) -> anyhow::Result<ConfigurablePipeline> {
     anyhow::ensure!(
@@ -275,7 +250,7 @@ pub fn learned_with(
     );
     let Pipeline { matcher, refiner, .. } = classical(config)?;
     Ok(Pipeline {
-        extractor: AnyDescriptor::MsSvConv(Box::new(extractor)),
+        extractor: AnyDescriptor::MsSvConv(Box::new(extractor), model),
         matcher,
         estimator,
         refiner,

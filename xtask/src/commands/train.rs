@@ -1,0 +1,262 @@
+//! `cargo xtask train`: train MS-SVConv on UDGE pairs from the user's own scans or on
+//! synthetic shapes, with a progress bar, held-out validation, atomic checkpoints, `--resume`
+//! and a clean stop on Ctrl-C (the last checkpoint is kept and the run can be resumed).
+
+use std::path::PathBuf;
+use std::process::{Command, ExitCode};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use clap::{Args, ValueEnum};
+use msreg_geometry::ports::{PairSource, TrainingPair};
+use msreg_model::ModelConfig;
+use msreg_model::trainer::{TrainConfig, TrainEvent, Trainer};
+use msreg_udge::presets::{Preset, UdgeConfig};
+use msreg_udge::sources::{
+    Normalization, ScanOptions, SensorPosition, ShapeOptions, SyntheticShapes, UnlabelledScans,
+};
+
+/// Arguments of `train`.
+#[derive(Debug, Args)]
+pub(crate) struct TrainArgs {
+    /// Model configuration (TOML under configs/model/) for a model trained from scratch.
+    #[arg(long, conflicts_with_all = ["init", "resume"])]
+    config: Option<PathBuf>,
+    /// Start from this model file (fine-tuning, e.g. UDGE transfer).
+    #[arg(long, conflicts_with = "resume")]
+    init: Option<PathBuf>,
+    /// Continue the run saved in `--checkpoint`.
+    #[arg(long)]
+    resume: bool,
+    /// Folders of unlabelled scans (UDGE pairs, no poses needed); without any, synthetic
+    /// procedural shapes are used.
+    #[arg(long, num_args = 1..)]
+    scans: Vec<PathBuf>,
+    /// UDGE preset of the pair generation.
+    #[arg(long, value_enum, default_value_t = PresetArg::ThreeDMatch)]
+    preset: PresetArg,
+    /// Procedural shapes (with `--preset modelnet` and no `--scans`).
+    #[arg(long, default_value_t = 500)]
+    shapes: usize,
+    /// Total optimiser steps.
+    #[arg(long)]
+    steps: u64,
+    /// Pairs per step.
+    #[arg(long, default_value_t = 4)]
+    batch: usize,
+    /// Initial learning rate (default: 0.1 from scratch, 1e-3 fine-tuning).
+    #[arg(long)]
+    lr: Option<f64>,
+    /// Steps per epoch of the learning-rate schedule (default: the source's length / batch).
+    #[arg(long)]
+    steps_per_epoch: Option<usize>,
+    /// Seed of the run.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Pairs held out for validation (taken from the end of the source, never trained on).
+    #[arg(long, default_value_t = 2)]
+    val_pairs: usize,
+    /// Validate every N steps (and at the end).
+    #[arg(long, default_value_t = 100)]
+    validate_every: u64,
+    /// Checkpoint file, rewritten atomically every `--checkpoint-every` steps, at the end and
+    /// on Ctrl-C.
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+    /// Checkpoint period in steps.
+    #[arg(long, default_value_t = 50)]
+    checkpoint_every: u64,
+    /// The trained model file.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum PresetArg {
+    /// Indoor RGB-D fragments.
+    #[value(name = "3dmatch")]
+    ThreeDMatch,
+    /// Outdoor LiDAR.
+    Eth,
+    /// Indoor RGB-D frames.
+    Tum,
+    /// Objects (unit-sphere normalised).
+    Modelnet,
+}
+
+impl PresetArg {
+    fn preset(self) -> Preset {
+        match self {
+            Self::ThreeDMatch => Preset::ThreeDMatch,
+            Self::Eth => Preset::Eth,
+            Self::Tum => Preset::Tum,
+            Self::Modelnet => Preset::ModelNet,
+        }
+    }
+}
+
+/// The first `len - held_out` pairs of a source: what training sees.
+struct Training<'a, S>(&'a S, usize);
+
+impl<S: PairSource> PairSource for Training<'_, S> {
+    type Error = S::Error;
+    fn len(&self) -> usize {
+        self.1
+    }
+    fn pair(&self, index: usize, seed: u64) -> Result<TrainingPair, Self::Error> {
+        self.0.pair(index, seed)
+    }
+}
+
+pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
+    let udge = UdgeConfig::preset(args.preset.preset())?;
+    let mut data = Vec::new();
+    if args.scans.is_empty() {
+        let options = ShapeOptions {
+            points_per_shape: 10_000,
+            procedural_shapes: args.shapes,
+            indoor_scenes: 0,
+            cache_shapes: 64,
+            shape_seed: args.seed,
+        };
+        data.push(format!("{} procedural shapes ({} preset)", args.shapes, udge_name(args)));
+        train_on(&SyntheticShapes::new(udge, options)?, args, data)
+    } else {
+        let mut files = Vec::new();
+        for dir in &args.scans {
+            let source = UnlabelledScans::from_dir(dir, udge.clone(), scan_options(args))?;
+            files.extend(source.files().iter().cloned());
+            data.push(dir.display().to_string());
+        }
+        let source = UnlabelledScans::from_files(files, udge, scan_options(args))?;
+        train_on(&source, args, data)
+    }
+}
+
+fn udge_name(args: &TrainArgs) -> &'static str {
+    args.preset.preset().name()
+}
+
+fn scan_options(args: &TrainArgs) -> ScanOptions {
+    let normalization = match args.preset {
+        PresetArg::Modelnet => Normalization::UnitSphere,
+        _ => Normalization::None,
+    };
+    ScanOptions { sensor: SensorPosition::Origin, normalization, cache_scans: 8 }
+}
+
+fn train_on<S: PairSource>(
+    source: &S,
+    args: &TrainArgs,
+    data: Vec<String>,
+) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(args.batch > 0 && args.steps > 0, "--batch and --steps must be positive");
+    anyhow::ensure!(
+        source.len() > args.val_pairs,
+        "{} examples cannot spare {} validation pairs",
+        source.len(),
+        args.val_pairs
+    );
+    let n_train = source.len() - args.val_pairs;
+    // Validation pairs use a seed no training step uses, so they are fixed for the run.
+    let validation = (n_train..source.len())
+        .map(|i| source.pair(i, u64::MAX - i as u64))
+        .collect::<Result<Vec<_>, _>>()?;
+    let from_scratch = args.init.is_none() && !args.resume;
+    let base = if from_scratch {
+        TrainConfig::from_scratch(args.steps, args.seed)
+    } else {
+        TrainConfig::fine_tune(args.steps, args.seed)
+    };
+    let mut config = TrainConfig {
+        batch_pairs: args.batch,
+        steps_per_epoch: args.steps_per_epoch,
+        validate_every: args.validate_every,
+        checkpoint_every: args.checkpoint_every,
+        ..base
+    };
+    if let Some(lr) = args.lr {
+        config.sgd.lr = lr;
+    }
+    let mut trainer = match (&args.config, &args.init, args.resume) {
+        (_, _, true) => {
+            let path = args.checkpoint.as_deref().ok_or_else(|| {
+                anyhow::anyhow!("--resume needs --checkpoint FILE (the run to continue)")
+            })?;
+            let mut t = Trainer::resume(path)?;
+            t.set_total_steps(args.steps);
+            t
+        }
+        (_, Some(init), false) => Trainer::from_model_file(init, None, config)?,
+        (Some(path), None, false) => Trainer::new(&ModelConfig::from_toml_file(path)?, config)?,
+        (None, None, false) => anyhow::bail!("give --config FILE, --init MODEL or --resume"),
+    };
+    let provenance = trainer.provenance_mut();
+    provenance.created_by = std::env::args().collect::<Vec<_>>().join(" ");
+    provenance.git_revision = git_revision();
+    if provenance.training_data.is_empty() {
+        provenance.training_data = data;
+    }
+    provenance.notes.insert("threads".into(), rayon::current_num_threads().to_string());
+
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))?;
+    let bar = indicatif::ProgressBar::new(args.steps);
+    bar.set_position(trainer.step());
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "{bar:30} {pos}/{len} steps  {msg}  elapsed {elapsed_precise}  ETA {eta_precise}",
+    ) {
+        bar.set_style(style);
+    }
+    let summary = trainer.run(
+        &Training(source, n_train),
+        &validation,
+        args.checkpoint.as_deref(),
+        &stop,
+        &mut |event| match event {
+            TrainEvent::Step(s) => {
+                bar.set_position(s.step);
+                bar.set_message(format!(
+                    "loss {:.4} (pos {:.4} neg {:.4})  lr {:.2e}  {:.2} pairs/s",
+                    s.loss, s.loss_positive, s.loss_negative, s.lr, s.pairs_per_s
+                ));
+            }
+            TrainEvent::Validation { step, report } => bar.println(format!(
+                "step {step}: validation FMR {:.3}, mean inlier ratio {:.3} ({} pairs)",
+                report.feature_match_recall,
+                report.mean_inlier_ratio,
+                report.inlier_ratios.len()
+            )),
+            TrainEvent::Checkpoint { step, path } => {
+                tracing::debug!(step, path = %path.display(), "checkpoint");
+            }
+        },
+    )?;
+    bar.finish();
+    let provenance = trainer.provenance_mut();
+    if let Some(v) = &summary.last_validation {
+        provenance.metrics.insert("val_feature_match_recall".into(), v.feature_match_recall);
+        provenance.metrics.insert("val_mean_inlier_ratio".into(), v.mean_inlier_ratio);
+    }
+    if let Some(loss) = summary.last_loss {
+        provenance.metrics.insert("final_loss".into(), loss);
+    }
+    let wall = provenance.notes.get("wall_s").and_then(|w| w.parse::<f64>().ok()).unwrap_or(0.0);
+    provenance.notes.insert("wall_s".into(), format!("{:.1}", wall + summary.wall_s));
+    if summary.interrupted {
+        eprintln!(
+            "stopped at step {}; the checkpoint is kept: re-run with --resume to continue",
+            summary.steps
+        );
+        return Ok(ExitCode::from(1));
+    }
+    trainer.save_model(&args.out)?;
+    println!("{} ({} steps, {:.0} s)", args.out.display(), summary.steps, summary.wall_s);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn git_revision() -> Option<String> {
+    let out = Command::new("git").args(["rev-parse", "HEAD"]).output().ok()?;
+    out.status.success().then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+}
