@@ -221,9 +221,10 @@ fn register_with_teaser_and_fgr_reports_stage_inliers() {
 
 #[test]
 fn model_info_counts_the_paper_configuration() {
-    let config = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../configs/model/ms_svconv_b2cm_x2_3head.toml");
-    let o = xtask(&["model-info".as_ref(), "--config".as_ref(), config.as_os_str(), "--json".as_ref()]);
+    let config =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/model/ms_svconv_b2cm_x2_3head.toml");
+    let o =
+        xtask(&["model-info".as_ref(), "--config".as_ref(), config.as_os_str(), "--json".as_ref()]);
     assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
     let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(report["params"], 9_137_152);
@@ -265,7 +266,11 @@ fn register_with_a_learned_model_file() {
         gt.as_os_str(),
         "--json".as_ref(),
     ]);
-    assert!(matches!(o.status.code(), Some(0 | 1)), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        matches!(o.status.code(), Some(0 | 1)),
+        "stderr: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(report["descriptor"], "msvconv");
     assert!((report["voxel_m"].as_f64().unwrap() - 0.05).abs() < 1e-6, "{report}");
@@ -330,17 +335,12 @@ fn eval_writes_table_plot_and_json_lines_and_resumes() {
 fn train_writes_a_self_describing_model_and_resumes() {
     let dir = scratch("train");
     let config = dir.join("tiny.toml");
-    std::fs::write(
-        &config,
-        "name = \"tiny\"\ngrid_sizes_m = [0.06, 0.12]\nwidth = 0.125\n",
-    )
-    .unwrap();
+    std::fs::write(&config, "name = \"tiny\"\ngrid_sizes_m = [0.06, 0.12]\nwidth = 0.125\n")
+        .unwrap();
     let (ckpt, out) = (dir.join("run.ckpt"), dir.join("tiny.safetensors"));
     let train = |extra: &[&str]| {
-        let mut a: Vec<std::ffi::OsString> = ["train", "--preset", "modelnet", "--shapes", "4"]
-            .iter()
-            .map(Into::into)
-            .collect();
+        let mut a: Vec<std::ffi::OsString> =
+            ["train", "--preset", "modelnet", "--shapes", "4"].iter().map(Into::into).collect();
         a.extend(["--batch", "1", "--val-pairs", "1", "--validate-every", "2"].map(Into::into));
         a.extend(["--checkpoint".into(), ckpt.clone().into_os_string()]);
         a.extend(["--out".into(), out.clone().into_os_string()]);
@@ -351,7 +351,8 @@ fn train_writes_a_self_describing_model_and_resumes() {
     assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
     let o = train(&["--resume", "--steps", "3"]);
     assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
-    let info = xtask(&["model-info".as_ref(), "--model".as_ref(), out.as_os_str(), "--json".as_ref()]);
+    let info =
+        xtask(&["model-info".as_ref(), "--model".as_ref(), out.as_os_str(), "--json".as_ref()]);
     let report: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
     assert_eq!(report["name"], "tiny");
     assert_eq!(report["provenance"]["steps"], 3, "{report}");

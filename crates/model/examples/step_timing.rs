@@ -11,9 +11,18 @@ use msreg_model::trainer::{TrainConfig, Trainer};
 
 fn main() {
     let args: Vec<f64> = std::env::args().skip(1).map(|a| a.parse().unwrap()).collect();
-    let (voxel, width) = (args.first().copied().unwrap_or(0.1), args.get(1).copied().unwrap_or(0.25));
-    let cloud = voxelize(&demo_pair(3).unwrap().tgt, voxel as f32, VoxelMode::Representative).unwrap().cloud;
-    let config = ModelConfig { name: "t".into(), grid_sizes_m: vec![0.08, 0.16], shared_weights: true, width, descriptor_dim: 32 };
+    let (voxel, width) =
+        (args.first().copied().unwrap_or(0.1), args.get(1).copied().unwrap_or(0.25));
+    let cloud = voxelize(&demo_pair(3).unwrap().tgt, voxel as f32, VoxelMode::Representative)
+        .unwrap()
+        .cloud;
+    let config = ModelConfig {
+        name: "t".into(),
+        grid_sizes_m: vec![0.08, 0.16],
+        shared_weights: true,
+        width,
+        descriptor_dim: 32,
+    };
     let trainer = Trainer::new(&config, TrainConfig::from_scratch(1, 0)).unwrap();
     let model = trainer.model();
     for _ in 0..3 {

@@ -86,7 +86,9 @@ impl Sgd {
     pub fn load_state(&mut self, state: Vec<(String, Tensor)>) -> Result<()> {
         for (name, tensor) in state {
             let Some(i) = self.vars.iter().position(|(n, _)| *n == name) else {
-                return Err(Error::Training(format!("optimiser state for unknown variable {name}")));
+                return Err(Error::Training(format!(
+                    "optimiser state for unknown variable {name}"
+                )));
             };
             if tensor.dims() != self.vars[i].1.dims() {
                 return Err(Error::Training(format!(
@@ -125,7 +127,10 @@ mod tests {
             }
             let got = var.as_tensor().to_vec1::<f64>().unwrap();
             for k in 0..2 {
-                assert!((got[k] - expected[k]).abs() < 1e-12, "step {step}: {got:?} vs {expected:?}");
+                assert!(
+                    (got[k] - expected[k]).abs() < 1e-12,
+                    "step {step}: {got:?} vs {expected:?}"
+                );
             }
         }
         let state = sgd.state();
@@ -133,6 +138,10 @@ mod tests {
         let restored = Var::new(&[0f64, 0.0], &Device::Cpu).unwrap();
         let mut other = Sgd::new(vec![("p".into(), restored)], config);
         other.load_state(state).unwrap();
-        assert!(other.load_state(vec![("q".into(), Tensor::new(&[0f64], &Device::Cpu).unwrap())]).is_err());
+        assert!(
+            other
+                .load_state(vec![("q".into(), Tensor::new(&[0f64], &Device::Cpu).unwrap())])
+                .is_err()
+        );
     }
 }

@@ -406,7 +406,11 @@ impl Trainer {
     /// # Errors
     /// Those of [`validate`].
     pub fn validate(&self, pairs: &[TrainingPair]) -> Result<ValidationReport> {
-        validate(&self.extractor(), pairs, &MatchTest { seed: self.config.seed, ..MatchTest::default() })
+        validate(
+            &self.extractor(),
+            pairs,
+            &MatchTest { seed: self.config.seed, ..MatchTest::default() },
+        )
     }
 
     /// Writes a checkpoint (weights, buffers, momentum, step, configuration) atomically.
@@ -462,7 +466,10 @@ fn check_train_config(config: &TrainConfig) -> Result<()> {
         return bad(format!("learning rate {} is not positive", s.lr));
     }
     if !(0.0..1.0).contains(&s.momentum) || !(0.0..f64::INFINITY).contains(&s.weight_decay) {
-        return bad(format!("momentum {} / weight decay {} out of range", s.momentum, s.weight_decay));
+        return bad(format!(
+            "momentum {} / weight decay {} out of range",
+            s.momentum, s.weight_decay
+        ));
     }
     if !(config.lr_gamma_per_epoch > 0.0 && config.lr_gamma_per_epoch <= 1.0) {
         return bad(format!("lr_gamma_per_epoch {} is not in (0, 1]", config.lr_gamma_per_epoch));

@@ -81,7 +81,9 @@ impl ResBlock {
         Ok(Self {
             conv1: ConvBn::new(c_in, c_out, conv, true, vb.pp("conv1"))?,
             conv2: ConvBn::new(c_out, c_out, conv, true, vb.pp("conv2"))?,
-            skip: (c_in != c_out).then(|| Projection::new(c_in, c_out, vb.pp("skip"))).transpose()?,
+            skip: (c_in != c_out)
+                .then(|| Projection::new(c_in, c_out, vb.pp("skip")))
+                .transpose()?,
         })
     }
 

@@ -58,7 +58,9 @@ pub fn inlier_ratio(
     let candidates: Vec<u32> = match pair.t_tgt_from_src {
         Some(_) => (0..pair.src.len() as u32).collect(),
         None if partner.is_empty() => {
-            return Err(Error::Training("a validation pair with neither pose nor positives".into()));
+            return Err(Error::Training(
+                "a validation pair with neither pose nor positives".into(),
+            ));
         }
         None => {
             let mut c: Vec<u32> = partner.keys().copied().collect();

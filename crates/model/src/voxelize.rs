@@ -4,9 +4,9 @@
 use std::sync::Arc;
 
 use candle_core::{DType, Device, Tensor};
-use nalgebra::Point3;
 use msreg_sparse_conv::coords::{CoordSet, VoxelCoord, pack_key};
 use msreg_sparse_conv::{SparseTensor, kernel_map::KernelMapCache};
+use nalgebra::Point3;
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
@@ -67,7 +67,10 @@ fn point_key(batch: i32, p: &Point3<f32>, grid_m: f64) -> Result<u64> {
         if q.is_finite() && q.abs() < f64::from(i32::MAX) {
             Ok(q as i32)
         } else {
-            Err(Error::Input(format!("point ({}, {}, {}) has no voxel at {grid_m} m", p.x, p.y, p.z)))
+            Err(Error::Input(format!(
+                "point ({}, {}, {}) has no voxel at {grid_m} m",
+                p.x, p.y, p.z
+            )))
         }
     };
     let c = VoxelCoord::new(batch, cell(p.x)?, cell(p.y)?, cell(p.z)?);
@@ -80,7 +83,8 @@ mod tests {
 
     #[test]
     fn points_share_their_voxel_and_batches_stay_apart() {
-        let a = [Point3::new(0.0, 0.0, 0.0), Point3::new(0.004, 0.0, 0.0), Point3::new(0.1, 0.0, 0.0)];
+        let a =
+            [Point3::new(0.0, 0.0, 0.0), Point3::new(0.004, 0.0, 0.0), Point3::new(0.1, 0.0, 0.0)];
         let b = [Point3::new(0.0, 0.0, 0.0)];
         let v = voxelize_batch(&[&a, &b], 0.02, &Device::Cpu).unwrap();
         assert_eq!(v.tensor.len(), 3, "two voxels in cloud 0, one in cloud 1");
@@ -106,7 +110,12 @@ mod tests {
     #[test]
     fn bad_input_is_an_error() {
         let nan = [Point3::new(f32::NAN, 0.0, 0.0)];
-        assert!(voxelize_batch(&[&nan], 0.02, &Device::Cpu).unwrap_err().to_string().contains("cloud 0"));
+        assert!(
+            voxelize_batch(&[&nan], 0.02, &Device::Cpu)
+                .unwrap_err()
+                .to_string()
+                .contains("cloud 0")
+        );
         let far = [Point3::new(1e9f32, 0.0, 0.0)];
         assert!(voxelize_batch(&[&far], 0.02, &Device::Cpu).is_err());
         assert!(voxelize_batch(&[], 0.02, &Device::Cpu).is_err());

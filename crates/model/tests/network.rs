@@ -59,10 +59,16 @@ fn shared_heads_hold_one_set_of_weights() {
     let shared = ModelConfig::paper(0.02, 3);
     let (varmap, _) = build(&ModelConfig { width: 0.125, ..shared.clone() });
     let names: Vec<String> = trainable_vars(&varmap).into_iter().map(|(n, _)| n).collect();
-    assert!(names.iter().all(|n| n.starts_with("heads.0.") || n.starts_with("fusion.")), "{names:?}");
+    assert!(
+        names.iter().all(|n| n.starts_with("heads.0.") || n.starts_with("fusion.")),
+        "{names:?}"
+    );
     let (unshared, _) = build(&ModelConfig { width: 0.125, shared_weights: false, ..shared });
     let per_head = |h: usize| {
-        trainable_vars(&unshared).iter().filter(|(n, _)| n.starts_with(&format!("heads.{h}."))).count()
+        trainable_vars(&unshared)
+            .iter()
+            .filter(|(n, _)| n.starts_with(&format!("heads.{h}.")))
+            .count()
     };
     assert_eq!((per_head(0), per_head(1), per_head(2)), (per_head(0), per_head(0), per_head(0)));
     assert_eq!(per_head(0), names.iter().filter(|n| n.starts_with("heads.0.")).count());

@@ -141,7 +141,8 @@ fn resume_continues_bit_for_bit() {
     let a = msreg_model::model_file::varmap_tensors(straight.varmap());
     let b = msreg_model::model_file::varmap_tensors(resumed.varmap());
     for (name, t) in &a {
-        let diff = (t - &b[name]).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        let diff =
+            (t - &b[name]).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
         assert_eq!(diff, 0.0, "{name} differs after resume");
     }
 }
@@ -155,7 +156,8 @@ fn mismatched_weights_fail_clearly() {
     let err = msreg_model::model_file::check_tensors(&path, &file, &wider).unwrap_err().to_string();
     assert!(err.contains("has shape") && err.contains("expects"), "{err}");
     let unshared = msreg_model::ModelConfig { shared_weights: false, ..tiny_config() };
-    let err = msreg_model::model_file::check_tensors(&path, &file, &unshared).unwrap_err().to_string();
+    let err =
+        msreg_model::model_file::check_tensors(&path, &file, &unshared).unwrap_err().to_string();
     assert!(err.contains("missing"), "{err}");
     std::fs::write(&path, b"not a model").unwrap();
     let err = MsSvConvExtractor::from_file(&path, None).unwrap_err().to_string();

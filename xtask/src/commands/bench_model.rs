@@ -92,9 +92,10 @@ pub(crate) fn run(args: &ModelBenchArgs) -> anyhow::Result<ExitCode> {
     }
     anyhow::ensure!(args.repeats > 0 && args.pairs > 0, "--repeats and --pairs must be positive");
     let root = project_root();
-    let fragment = args.fragment.clone().unwrap_or_else(|| {
-        root.join("../shared/data/3dmatch/7-scenes-redkitchen/cloud_bin_0.ply")
-    });
+    let fragment = args
+        .fragment
+        .clone()
+        .unwrap_or_else(|| root.join("../shared/data/3dmatch/7-scenes-redkitchen/cloud_bin_0.ply"));
     let dir = if args.dir.is_absolute() { args.dir.clone() } else { root.join(&args.dir) };
     let inputs = write_inputs(&fragment, &dir, args)?;
     let exe = std::env::current_exe()?;
@@ -127,7 +128,10 @@ pub(crate) fn run(args: &ModelBenchArgs) -> anyhow::Result<ExitCode> {
                     .args(args.grids.iter().map(f64::to_string))
                     .env("OMP_NUM_THREADS", "1")
                     .env("MKL_NUM_THREADS", "1");
-                peers.push(child_json(&mut cmd, "the PyTorch + spconv peer (pip install torch spconv)")?);
+                peers.push(child_json(
+                    &mut cmd,
+                    "the PyTorch + spconv peer (pip install torch spconv)",
+                )?);
             }
         }
     }
@@ -169,7 +173,11 @@ fn child_json(cmd: &mut Command, what: &str) -> anyhow::Result<serde_json::Value
 
 /// The fragment grid-sampled at the finest grid (as the reference's `first_subsampling` does
 /// before the network) and `pairs` UDGE pairs (3DMatch preset) made from the raw fragment.
-fn write_inputs(fragment: &Path, dir: &Path, args: &ModelBenchArgs) -> anyhow::Result<serde_json::Value> {
+fn write_inputs(
+    fragment: &Path,
+    dir: &Path,
+    args: &ModelBenchArgs,
+) -> anyhow::Result<serde_json::Value> {
     anyhow::ensure!(
         fragment.exists(),
         "{} not found (the benchmark reads ../shared/data; pass --fragment FILE)",
@@ -179,8 +187,11 @@ fn write_inputs(fragment: &Path, dir: &Path, args: &ModelBenchArgs) -> anyhow::R
     let cloud = read_cloud(fragment)?;
     let sampled = voxelize(&cloud, args.grids[0] as f32, VoxelMode::Representative)?.cloud;
     write_xyz(&dir.join("cloud.xyz"), &sampled)?;
-    let options =
-        ScanOptions { sensor: SensorPosition::Origin, normalization: Normalization::None, cache_scans: 1 };
+    let options = ScanOptions {
+        sensor: SensorPosition::Origin,
+        normalization: Normalization::None,
+        cache_scans: 1,
+    };
     let source = UnlabelledScans::from_files(
         vec![fragment.to_path_buf()],
         UdgeConfig::preset(Preset::ThreeDMatch)?,
@@ -191,7 +202,8 @@ fn write_inputs(fragment: &Path, dir: &Path, args: &ModelBenchArgs) -> anyhow::R
         let pair = source.pair(0, k as u64)?;
         write_xyz(&dir.join(format!("pair{k}_src.xyz")), &pair.src)?;
         write_xyz(&dir.join(format!("pair{k}_tgt.xyz")), &pair.tgt)?;
-        let mut f = std::io::BufWriter::new(std::fs::File::create(dir.join(format!("pair{k}_pos.txt")))?);
+        let mut f =
+            std::io::BufWriter::new(std::fs::File::create(dir.join(format!("pair{k}_pos.txt")))?);
         for c in &pair.positives {
             writeln!(f, "{} {}", c.src, c.tgt)?;
         }
@@ -278,14 +290,14 @@ fn worker(args: &ModelBenchArgs) -> anyhow::Result<ExitCode> {
             (times, cloud.len(), params)
         }
         Case::Train => {
-            let pairs = (0..args.pairs).map(|k| read_pair(&args.dir, k)).collect::<anyhow::Result<Vec<_>>>()?;
+            let pairs = (0..args.pairs)
+                .map(|k| read_pair(&args.dir, k))
+                .collect::<anyhow::Result<Vec<_>>>()?;
             let points = pairs.iter().map(|p| p.src.len() + p.tgt.len()).sum();
             let source = FixedPairs(pairs);
             let steps = args.repeats as u64 + 1;
-            let train_config = TrainConfig {
-                batch_pairs: args.pairs,
-                ..TrainConfig::from_scratch(steps, 0)
-            };
+            let train_config =
+                TrainConfig { batch_pairs: args.pairs, ..TrainConfig::from_scratch(steps, 0) };
             let mut trainer = Trainer::new(&config, train_config)?;
             let params = count_parameters(trainer.varmap());
             let mut times = Vec::new();

@@ -10,11 +10,11 @@ use msreg_bench::render::{RegistrationView, RenderConfig, render_registration, s
 use msreg_geometry::io::{read_cloud, read_transform, write_ply};
 use msreg_geometry::ports::{DescriptorExtractor as _, RobustEstimator as _};
 use msreg_geometry::transform::matrix_rows;
+use msreg_model::MsSvConvExtractor;
 use msreg_robust::{
     Fgr, FgrConfig, MaxCliqueMode, RotationTimGraph, ScaleMode, Teaser, TeaserConfig,
 };
 use serde_json::json;
-use msreg_model::MsSvConvExtractor;
 use xtask::pipeline::{
     AnyEstimator, DescribeAt, NormalsTowards, PipelineConfig, auto_base_voxel, classical_ransac,
     classical_with, evaluate, learned_with,

@@ -41,8 +41,7 @@ use rayon::prelude::*;
 
 use crate::pipeline::{
     AnyDescriptor, AnyEstimator, DescribeAt, DescriptorChoice, NormalsTowards, PipelineConfig,
-    Prepared, auto_base_voxel, model_grids,
-    classical_ransac, prepare,
+    Prepared, auto_base_voxel, classical_ransac, model_grids, prepare,
 };
 use cache::CachedFragment;
 use results::{ResultWriter, read_finished};
@@ -358,9 +357,7 @@ fn base_voxel(pair: &EvalPair, config: &EvalConfig) -> anyhow::Result<f32> {
         (DescriptorChoice::Msvconv { model }, None) => Some(model_grids(model)?[0] as f32),
         _ => None,
     };
-    if let Some(v) =
-        config.base_voxel_m.or(model_grid).or(config.dataset.default_base_voxel_m())
-    {
+    if let Some(v) = config.base_voxel_m.or(model_grid).or(config.dataset.default_base_voxel_m()) {
         anyhow::ensure!(v.is_finite() && v > 0.0, "the base voxel must be positive, got {v}");
         return Ok(v);
     }

@@ -78,7 +78,10 @@ impl AnyDescriptor {
             Self::MsSvConv(m, path) => {
                 let c = m.model().config();
                 let modified = std::fs::metadata(path).and_then(|m| m.modified()).ok();
-                format!("msvconv(model={path:?},modified={modified:?},name={},grids_m={:?})", c.name, c.grid_sizes_m)
+                format!(
+                    "msvconv(model={path:?},modified={modified:?},name={},grids_m={:?})",
+                    c.name, c.grid_sizes_m
+                )
             }
         }
     }

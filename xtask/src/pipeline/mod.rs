@@ -309,8 +309,7 @@ where
 
         let clock = Instant::now();
         let correspondences = self.matcher.match_features(&src_d, &tgt_d)?;
-        let matches =
-            MatchedPoints::from_correspondences(src_c, tgt_c, &correspondences)?;
+        let matches = MatchedPoints::from_correspondences(src_c, tgt_c, &correspondences)?;
         timings.match_ = clock.elapsed().as_secs_f64();
         tracing::info!(correspondences = matches.len(), "matched");
 

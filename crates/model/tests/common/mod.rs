@@ -39,7 +39,12 @@ pub(crate) fn moved_copy_pair_by(cloud: &PointCloud, angle_deg: f64) -> Training
         UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle_deg.to_radians()),
     );
     let positives = (0..cloud.len() as u32).map(|i| Correspondence { src: i, tgt: i }).collect();
-    TrainingPair { src: cloud.clone(), tgt: cloud.transformed(&t), positives, t_tgt_from_src: Some(t) }
+    TrainingPair {
+        src: cloud.clone(),
+        tgt: cloud.transformed(&t),
+        positives,
+        t_tgt_from_src: Some(t),
+    }
 }
 
 /// Procedural shape `seed` (1–4 primitives) sampled with 4000 points, scaled to fit a 1 m
