@@ -216,18 +216,26 @@ fn train_on<S: PairSource>(
         &stop,
         &mut |event| match event {
             TrainEvent::Step(s) => {
-                bar.set_position(s.step);
-                bar.set_message(format!(
+                let message = format!(
                     "loss {:.4} (pos {:.4} neg {:.4})  lr {:.2e}  {:.2} pairs/s",
                     s.loss, s.loss_positive, s.loss_negative, s.lr, s.pairs_per_s
-                ));
+                );
+                bar.set_position(s.step);
+                // Without a terminal the bar is hidden; a log line every 25 steps replaces it.
+                if bar.is_hidden() && (s.step % 25 == 0 || s.step == args.steps) {
+                    eprintln!("step {}/{}: {message}", s.step, args.steps);
+                }
+                bar.set_message(message);
             }
-            TrainEvent::Validation { step, report } => bar.println(format!(
-                "step {step}: validation FMR {:.3}, mean inlier ratio {:.3} ({} pairs)",
-                report.feature_match_recall,
-                report.mean_inlier_ratio,
-                report.inlier_ratios.len()
-            )),
+            TrainEvent::Validation { step, report } => {
+                let line = format!(
+                    "step {step}: validation FMR {:.3}, mean inlier ratio {:.3} ({} pairs)",
+                    report.feature_match_recall,
+                    report.mean_inlier_ratio,
+                    report.inlier_ratios.len()
+                );
+                if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) }
+            }
             TrainEvent::Checkpoint { step, path } => {
                 tracing::debug!(step, path = %path.display(), "checkpoint");
             }
