@@ -141,6 +141,16 @@ impl ModelConfig {
         UnetChannels::for_width(self.width)
     }
 
+    /// This configuration with its grids rescaled so that the finest is `finest_m`, the
+    /// others keeping their ratios (a `--voxel` for data at another resolution).
+    ///
+    /// # Errors
+    /// [`Error::Config`] if `finest_m` is not a positive length.
+    pub fn with_finest_grid(&self, finest_m: f64) -> Result<Self> {
+        let scale = finest_m / self.grid_sizes_m[0];
+        self.with_grids(self.grid_sizes_m.iter().map(|g| g * scale).collect())
+    }
+
     /// This configuration with other grids (e.g. `--voxel` at inference; the weights do not
     /// depend on the grids, SPEC §2.3).
     ///

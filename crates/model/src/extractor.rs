@@ -22,13 +22,21 @@ impl MsSvConvExtractor {
         Self { model }
     }
 
-    /// Loads a model file for inference on the CPU; `grid_sizes_m` overrides the file's grids.
+    /// Loads a model file for inference on the CPU, on the file's grids.
     ///
     /// # Errors
     /// Those of [`load_for_inference`].
-    pub fn from_file(path: &Path, grid_sizes_m: Option<Vec<f64>>) -> Result<(Self, ModelFile)> {
-        let (model, file) = load_for_inference(path, &Device::Cpu, grid_sizes_m)?;
+    pub fn from_file(path: &Path) -> Result<(Self, ModelFile)> {
+        let (model, file) = load_for_inference(path, &Device::Cpu)?;
         Ok((Self::new(model), file))
+    }
+
+    /// The same network on grids rescaled so that the finest is `finest_m`.
+    ///
+    /// # Errors
+    /// [`Error::Config`] if `finest_m` is not a positive length.
+    pub fn with_finest_grid(&self, finest_m: f64) -> Result<Self> {
+        Ok(Self::new(self.model.with_finest_grid(finest_m)?))
     }
 
     /// The network.

@@ -203,21 +203,12 @@ pub fn save_model(
 
 /// A network for inference from a model file: plain tensors (no autograd variables, so a
 /// forward pass frees each activation as soon as it is used), running BatchNorm statistics.
-/// `grid_sizes_m` replaces the file's grids when given.
 ///
 /// # Errors
-/// Those of [`read_model_file`] and [`check_tensors`]; [`Error::Config`] for grids that do
-/// not fit the model.
-pub fn load_for_inference(
-    path: &Path,
-    device: &Device,
-    grid_sizes_m: Option<Vec<f64>>,
-) -> Result<(MsSvConv, ModelFile)> {
-    let mut file = read_model_file(path, device)?;
+/// Those of [`read_model_file`] and [`check_tensors`].
+pub fn load_for_inference(path: &Path, device: &Device) -> Result<(MsSvConv, ModelFile)> {
+    let file = read_model_file(path, device)?;
     check_tensors(path, &file, &file.config)?;
-    if let Some(grids) = grid_sizes_m {
-        file.config = file.config.with_grids(grids)?;
-    }
     let weights: HashMap<String, Tensor> = file
         .tensors
         .iter()

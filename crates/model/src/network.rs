@@ -99,6 +99,15 @@ impl MsSvConv {
         Ok(Self { config: config.clone(), heads, fusion, device: vb.device().clone() })
     }
 
+    /// The same weights on grids rescaled so that the finest is `finest_m` (see
+    /// [`ModelConfig::with_finest_grid`]); the tensors are shared, not copied.
+    ///
+    /// # Errors
+    /// [`crate::Error::Config`] if `finest_m` is not a positive length.
+    pub fn with_finest_grid(&self, finest_m: f64) -> Result<Self> {
+        Ok(Self { config: self.config.with_finest_grid(finest_m)?, ..self.clone() })
+    }
+
     /// The configuration.
     pub fn config(&self) -> &ModelConfig {
         &self.config

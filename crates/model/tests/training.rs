@@ -90,7 +90,7 @@ fn save_load_gives_identical_descriptors() {
     trainer.provenance_mut().training_data.push("synthetic room".into());
     trainer.save_model(&path).unwrap();
     let direct = trainer.extractor().describe(&cloud).unwrap();
-    let (loaded, file) = MsSvConvExtractor::from_file(&path, None).unwrap();
+    let (loaded, file) = MsSvConvExtractor::from_file(&path).unwrap();
     assert_eq!(file.provenance.steps, 3);
     assert_eq!(file.provenance.training_data, vec!["synthetic room".to_string()]);
     assert_eq!(file.config, tiny_config());
@@ -160,8 +160,8 @@ fn mismatched_weights_fail_clearly() {
         msreg_model::model_file::check_tensors(&path, &file, &unshared).unwrap_err().to_string();
     assert!(err.contains("missing"), "{err}");
     std::fs::write(&path, b"not a model").unwrap();
-    let err = MsSvConvExtractor::from_file(&path, None).unwrap_err().to_string();
+    let err = MsSvConvExtractor::from_file(&path).unwrap_err().to_string();
     assert!(err.contains("not a safetensors file"), "{err}");
-    let err = MsSvConvExtractor::from_file(&path.with_extension("absent"), None).unwrap_err();
+    let err = MsSvConvExtractor::from_file(&path.with_extension("absent")).unwrap_err();
     assert!(matches!(err, msreg_model::Error::Io { .. }), "{err}");
 }

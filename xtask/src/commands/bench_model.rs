@@ -227,13 +227,9 @@ fn write_xyz(path: &Path, cloud: &PointCloud) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn read_xyz(path: &Path) -> anyhow::Result<PointCloud> {
-    Ok(read_cloud(path)?)
-}
-
 fn read_pair(dir: &Path, k: usize) -> anyhow::Result<TrainingPair> {
-    let src = read_xyz(&dir.join(format!("pair{k}_src.xyz")))?;
-    let tgt = read_xyz(&dir.join(format!("pair{k}_tgt.xyz")))?;
+    let src = read_cloud(&dir.join(format!("pair{k}_src.xyz")))?;
+    let tgt = read_cloud(&dir.join(format!("pair{k}_tgt.xyz")))?;
     let text = std::fs::read_to_string(dir.join(format!("pair{k}_pos.txt")))?;
     let positives = text
         .lines()
@@ -272,14 +268,14 @@ fn worker(args: &ModelBenchArgs) -> anyhow::Result<ExitCode> {
     let threads = rayon::current_num_threads();
     let (times, points, params) = match args.case {
         Case::Forward => {
-            let cloud = read_xyz(&args.dir.join("cloud.xyz"))?;
+            let cloud = read_cloud(&args.dir.join("cloud.xyz"))?;
             let trainer = Trainer::new(&config, TrainConfig::from_scratch(0, 0))?;
             let params = count_parameters(trainer.varmap());
             // Inference runs on plain tensors, as a loaded model file does.
             let path = args.dir.join(format!("random-w{}.safetensors", args.width));
             trainer.save_model(&path)?;
             drop(trainer);
-            let (extractor, _) = msreg_model::MsSvConvExtractor::from_file(&path, None)?;
+            let (extractor, _) = msreg_model::MsSvConvExtractor::from_file(&path)?;
             extractor.describe(&cloud)?;
             let times = (0..args.repeats)
                 .map(|_| {

@@ -12,6 +12,42 @@ pub(crate) mod register;
 pub(crate) mod train;
 pub(crate) mod udge_preview;
 
+/// The UDGE preset a command generates pairs with (`--preset`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum PresetArg {
+    /// Indoor RGB-D fragments.
+    #[value(name = "3dmatch")]
+    ThreeDMatch,
+    /// Outdoor terrestrial laser scans (needs the sensor at each scan's origin).
+    Eth,
+    /// Indoor Kinect frames.
+    Tum,
+    /// Object shapes, normalised to the unit sphere.
+    Modelnet,
+}
+
+impl PresetArg {
+    /// The preset.
+    pub(crate) fn preset(self) -> msreg_udge::presets::Preset {
+        use msreg_udge::presets::Preset;
+        match self {
+            Self::ThreeDMatch => Preset::ThreeDMatch,
+            Self::Eth => Preset::Eth,
+            Self::Tum => Preset::Tum,
+            Self::Modelnet => Preset::ModelNet,
+        }
+    }
+
+    /// How scans are rescaled before the pre-grid: objects to the unit sphere, scenes not.
+    pub(crate) fn normalization(self) -> msreg_udge::sources::Normalization {
+        use msreg_udge::sources::Normalization;
+        match self {
+            Self::Modelnet => Normalization::UnitSphere,
+            Self::ThreeDMatch | Self::Eth | Self::Tum => Normalization::None,
+        }
+    }
+}
+
 /// The repository root: xtask lives one level below it.
 pub(crate) fn project_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -301,19 +301,14 @@ fn load_extractor(args: &RegisterArgs) -> anyhow::Result<MsSvConvExtractor> {
     let path = args.model.as_deref().ok_or_else(|| {
         anyhow::anyhow!("--descriptor msvconv needs --model FILE (a model written by msreg)")
     })?;
-    let grids = match args.voxel {
-        None => None,
-        Some(v) => {
-            anyhow::ensure!(
-                v.is_finite() && v > 0.0,
-                "--voxel must be a positive length in metres, got {v}"
-            );
-            let file = msreg_model::model_file::read_model_file(path, &candle_core::Device::Cpu)?;
-            let g = &file.config.grid_sizes_m;
-            Some(g.iter().map(|x| x / g[0] * f64::from(v)).collect())
-        }
-    };
-    let (extractor, file) = MsSvConvExtractor::from_file(path, grids)?;
+    let (mut extractor, file) = MsSvConvExtractor::from_file(path)?;
+    if let Some(v) = args.voxel {
+        anyhow::ensure!(
+            v.is_finite() && v > 0.0,
+            "--voxel must be a positive length in metres, got {v}"
+        );
+        extractor = extractor.with_finest_grid(f64::from(v))?;
+    }
     tracing::info!(
         model = %path.display(),
         name = file.config.name,

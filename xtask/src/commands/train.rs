@@ -7,14 +7,16 @@ use std::process::{Command, ExitCode};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use clap::{Args, ValueEnum};
+use clap::Args;
 use msreg_geometry::ports::{PairSource, TrainingPair};
 use msreg_model::ModelConfig;
 use msreg_model::trainer::{TrainConfig, TrainEvent, Trainer};
-use msreg_udge::presets::{Preset, UdgeConfig};
+use msreg_udge::presets::UdgeConfig;
 use msreg_udge::sources::{
-    Normalization, ScanOptions, SensorPosition, ShapeOptions, SyntheticShapes, UnlabelledScans,
+    ScanOptions, SensorPosition, ShapeOptions, SyntheticShapes, UnlabelledScans,
 };
+
+use super::PresetArg;
 
 /// Arguments of `train`.
 #[derive(Debug, Args)]
@@ -71,30 +73,6 @@ pub(crate) struct TrainArgs {
     out: PathBuf,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum PresetArg {
-    /// Indoor RGB-D fragments.
-    #[value(name = "3dmatch")]
-    ThreeDMatch,
-    /// Outdoor LiDAR.
-    Eth,
-    /// Indoor RGB-D frames.
-    Tum,
-    /// Objects (unit-sphere normalised).
-    Modelnet,
-}
-
-impl PresetArg {
-    fn preset(self) -> Preset {
-        match self {
-            Self::ThreeDMatch => Preset::ThreeDMatch,
-            Self::Eth => Preset::Eth,
-            Self::Tum => Preset::Tum,
-            Self::Modelnet => Preset::ModelNet,
-        }
-    }
-}
-
 /// The first `len - held_out` pairs of a source: what training sees.
 struct Training<'a, S>(&'a S, usize);
 
@@ -119,7 +97,11 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
             cache_shapes: 64,
             shape_seed: args.seed,
         };
-        data.push(format!("{} procedural shapes ({} preset)", args.shapes, udge_name(args)));
+        data.push(format!(
+            "{} procedural shapes ({} preset)",
+            args.shapes,
+            args.preset.preset().name()
+        ));
         train_on(&SyntheticShapes::new(udge, options)?, args, data)
     } else {
         let mut files = Vec::new();
@@ -133,15 +115,8 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
     }
 }
 
-fn udge_name(args: &TrainArgs) -> &'static str {
-    args.preset.preset().name()
-}
-
 fn scan_options(args: &TrainArgs) -> ScanOptions {
-    let normalization = match args.preset {
-        PresetArg::Modelnet => Normalization::UnitSphere,
-        _ => Normalization::None,
-    };
+    let normalization = args.preset.normalization();
     ScanOptions { sensor: SensorPosition::Origin, normalization, cache_scans: 8 }
 }
 

@@ -5,12 +5,14 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Args, ValueEnum};
+use clap::Args;
 use msreg_bench::render::{RenderConfig, render_coloured_panels, save_png};
 use msreg_geometry::io::read_cloud;
-use msreg_udge::presets::{Preset, UdgeConfig};
+use msreg_udge::presets::UdgeConfig;
 use msreg_udge::preview::preview_pairs;
-use msreg_udge::sources::{Normalization, ScanOptions, SensorPosition, UnlabelledScans};
+use msreg_udge::sources::{ScanOptions, SensorPosition, UnlabelledScans};
+
+use super::PresetArg;
 
 /// Arguments of `udge-preview`.
 #[derive(Debug, Args)]
@@ -32,38 +34,9 @@ pub(crate) struct UdgePreviewArgs {
     seed: u64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum PresetArg {
-    /// Indoor RGB-D fragments.
-    #[value(name = "3dmatch")]
-    ThreeDMatch,
-    /// Outdoor terrestrial laser scans (needs the sensor at each scan's origin).
-    Eth,
-    /// Indoor Kinect frames.
-    Tum,
-    /// Object shapes, normalised to the unit sphere.
-    Modelnet,
-}
-
-impl PresetArg {
-    fn name(self) -> &'static str {
-        match self {
-            Self::ThreeDMatch => "3dmatch",
-            Self::Eth => "eth",
-            Self::Tum => "tum",
-            Self::Modelnet => "modelnet",
-        }
-    }
-}
-
 pub(crate) fn run(args: &UdgePreviewArgs) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(args.pairs > 0, "--pairs must be positive");
-    let (preset, normalization) = match args.preset {
-        PresetArg::ThreeDMatch => (Preset::ThreeDMatch, Normalization::None),
-        PresetArg::Eth => (Preset::Eth, Normalization::None),
-        PresetArg::Tum => (Preset::Tum, Normalization::None),
-        PresetArg::Modelnet => (Preset::ModelNet, Normalization::UnitSphere),
-    };
+    let (preset, normalization) = (args.preset.preset(), args.preset.normalization());
     let options = ScanOptions { sensor: SensorPosition::Origin, normalization, cache_scans: 4 };
     let source = UnlabelledScans::from_dir(&args.scans, UdgeConfig::preset(preset)?, options)?;
     std::fs::create_dir_all(&args.out)?;
@@ -76,7 +49,7 @@ pub(crate) fn run(args: &UdgePreviewArgs) -> anyhow::Result<ExitCode> {
             let (src, tgt) = (read_cloud(src)?, read_cloud(tgt)?);
             let caption = [format!(
                 "UDGE pair {k} ({} preset): positives share a colour, other points grey",
-                args.preset.name()
+                args.preset.preset().name()
             )];
             let image = render_coloured_panels(
                 &[("source", &src), ("target", &tgt)],

@@ -41,7 +41,7 @@ use rayon::prelude::*;
 
 use crate::pipeline::{
     AnyDescriptor, AnyEstimator, DescribeAt, DescriptorChoice, NormalsTowards, PipelineConfig,
-    Prepared, auto_base_voxel, classical_ransac, model_grids, prepare,
+    Prepared, auto_base_voxel, classical_ransac, prepare,
 };
 use cache::CachedFragment;
 use results::{ResultWriter, read_finished};
@@ -199,8 +199,12 @@ pub struct EvalReport {
 pub fn run(config: &EvalConfig) -> anyhow::Result<EvalReport> {
     anyhow::ensure!(config.num_points > 0, "--points must be positive");
     anyhow::ensure!(config.jobs > 0, "--jobs must be positive");
-    // Fail before any work when the descriptor is not available.
-    AnyDescriptor::new(&config.descriptor, &PipelineConfig::for_base_voxel(0.025, config.seed))?;
+    // Loaded once (and before any work, so that a missing model fails fast); each pair
+    // rescales it to its base voxel.
+    let descriptor = AnyDescriptor::new(
+        &config.descriptor,
+        &PipelineConfig::for_base_voxel(0.025, config.seed),
+    )?;
     let list = datasets::load(config.dataset, &config.root, &config.load).with_context(|| {
         format!("loading {} from {}", config.dataset.name(), config.root.display())
     })?;
@@ -232,7 +236,7 @@ pub fn run(config: &EvalConfig) -> anyhow::Result<EvalReport> {
         let outcomes: Vec<_> = chunk
             .par_iter()
             .map(|pair| {
-                let outcome = evaluate_pair(pair, config);
+                let outcome = evaluate_pair(pair, config, &descriptor);
                 if let Ok(result) = &outcome {
                     writer.append(result)?;
                 }
@@ -350,13 +354,15 @@ fn skip_kind(item: &str, reason: &str) -> String {
     }
 }
 
-/// The base voxel of `pair`: the configured or dataset value, else chosen from both clouds.
-fn base_voxel(pair: &EvalPair, config: &EvalConfig) -> anyhow::Result<f32> {
+/// The base voxel of `pair`: `--voxel`, else the learned descriptor's finest grid, else the
+/// dataset value, else chosen from both clouds.
+fn base_voxel(
+    pair: &EvalPair,
+    config: &EvalConfig,
+    descriptor: &AnyDescriptor,
+) -> anyhow::Result<f32> {
     // The learned descriptor brings its own finest grid; --voxel still overrides it.
-    let model_grid = match (&config.descriptor, config.base_voxel_m) {
-        (DescriptorChoice::Msvconv { model }, None) => Some(model_grids(model)?[0] as f32),
-        _ => None,
-    };
+    let model_grid = descriptor.finest_grid_m().map(|g| g as f32);
     if let Some(v) = config.base_voxel_m.or(model_grid).or(config.dataset.default_base_voxel_m()) {
         anyhow::ensure!(v.is_finite() && v > 0.0, "the base voxel must be positive, got {v}");
         return Ok(v);
@@ -468,15 +474,20 @@ fn positions_f64(cloud: &PointCloud) -> Vec<Point3<f64>> {
     (0..cloud.len()).map(|i| cloud.position_f64(i)).collect()
 }
 
-/// Evaluates one pair.
+/// Evaluates one pair with `descriptor` (as [`AnyDescriptor::new`] loads it; rescaled here
+/// to the pair's base voxel).
 ///
 /// # Errors
 /// If a fragment cannot be read or prepared, or a metric rejects its input (an empty cloud).
 /// An estimator that fails, or gets too few matches, is a failed registration, not an error.
-pub fn evaluate_pair(pair: &EvalPair, config: &EvalConfig) -> anyhow::Result<PairResult> {
+pub fn evaluate_pair(
+    pair: &EvalPair,
+    config: &EvalConfig,
+    descriptor: &AnyDescriptor,
+) -> anyhow::Result<PairResult> {
     let start = Instant::now();
-    let p = pipeline_config(config, base_voxel(pair, config)?);
-    let descriptor = AnyDescriptor::new(&config.descriptor, &p)?;
+    let p = pipeline_config(config, base_voxel(pair, config, descriptor)?);
+    let descriptor = descriptor.at_base_voxel(&p)?;
     let src = describe(&pair.src, config, &p, &descriptor)?;
     let tgt = describe(&pair.tgt, config, &p, &descriptor)?;
     let (src_c, tgt_c) =

@@ -46,9 +46,8 @@ pub enum AnyDescriptor {
 }
 
 impl AnyDescriptor {
-    /// The extractor `choice` names, with the parameters `config` derives (FPFH's radius is 5
-    /// FPFH voxels; MS-SVConv's finest grid is the base voxel, the others keep the model's
-    /// ratios).
+    /// The extractor `choice` names: FPFH with the parameters `config` derives (radius 5
+    /// FPFH voxels), MS-SVConv on the grids of its model file.
     ///
     /// # Errors
     /// For an invalid configuration or a model file that cannot be loaded.
@@ -56,13 +55,36 @@ impl AnyDescriptor {
         match choice {
             DescriptorChoice::Fpfh => Ok(Self::Fpfh(classical(config)?.extractor)),
             DescriptorChoice::Msvconv { model } => {
-                let grids = model_grids(model)?;
-                let base = f64::from(config.base_voxel_m);
-                let scaled = grids.iter().map(|g| g / grids[0] * base).collect();
-                let (extractor, _) = MsSvConvExtractor::from_file(model, Some(scaled))
-                    .map_err(|e| anyhow::anyhow!("{e}"))?;
+                let (extractor, _) =
+                    MsSvConvExtractor::from_file(model).map_err(|e| anyhow::anyhow!("{e}"))?;
                 Ok(Self::MsSvConv(Box::new(extractor), model.clone()))
             }
+        }
+    }
+
+    /// The same descriptor for data at `config`'s base voxel: FPFH re-derived from it,
+    /// MS-SVConv with its finest grid at the base voxel and the others in the model's ratios
+    /// (the weights are shared, not reloaded).
+    ///
+    /// # Errors
+    /// For an invalid configuration.
+    pub fn at_base_voxel(&self, config: &PipelineConfig) -> anyhow::Result<Self> {
+        match self {
+            Self::Fpfh(_) => Ok(Self::Fpfh(classical(config)?.extractor)),
+            Self::MsSvConv(m, path) => {
+                let m = m
+                    .with_finest_grid(f64::from(config.base_voxel_m))
+                    .map_err(|e| anyhow::anyhow!("{e}"))?;
+                Ok(Self::MsSvConv(Box::new(m), path.clone()))
+            }
+        }
+    }
+
+    /// The learned descriptor's finest grid, metres (`None` for FPFH).
+    pub fn finest_grid_m(&self) -> Option<f64> {
+        match self {
+            Self::Fpfh(_) => None,
+            Self::MsSvConv(m, _) => Some(m.model().config().grid_sizes_m[0]),
         }
     }
 
@@ -85,16 +107,6 @@ impl AnyDescriptor {
             }
         }
     }
-}
-
-/// The grids stored in a model file (its finest grid is the data's base voxel).
-///
-/// # Errors
-/// If the file cannot be read as an msreg model.
-pub fn model_grids(model: &std::path::Path) -> anyhow::Result<Vec<f64>> {
-    let file = msreg_model::model_file::read_model_file(model, &candle_core::Device::Cpu)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    Ok(file.config.grid_sizes_m)
 }
 
 /// The error of any descriptor adapter, type-erased (each adapter keeps its own enum).

@@ -24,7 +24,7 @@ use nalgebra::{Isometry3, Point3};
 
 pub use auto_voxel::auto_base_voxel;
 pub use config::{DescribeAt, NormalsTowards, PipelineConfig};
-pub use descriptor::{AnyDescriptor, DescriptorChoice, DescriptorError, model_grids};
+pub use descriptor::{AnyDescriptor, DescriptorChoice, DescriptorError};
 
 /// Wall time of each stage, seconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
