@@ -8,12 +8,14 @@ use std::path::Path;
 
 use msreg_bench::datasets::Dataset;
 use msreg_bench::metrics::{information_error, registration_errors};
+use msreg_bench::plot::Chart;
 use msreg_bench::report::PairResult;
 use msreg_bench::report::markdown::row_cells;
 use msreg_geometry::io::write_ply;
 use msreg_geometry::synthetic::demo_pair;
 use msreg_geometry::transform::{isometry_from_matrix, matrix_rows};
 use nalgebra::{Isometry3, Matrix4, Matrix6};
+use xtask::eval::plots::{Method, comparison_charts};
 use xtask::eval::{EstimatorChoice, EvalConfig, run};
 
 /// Writes fragments 0, 1 (demo pair 1) and 2, 4 (demo pair 2) and their gt files; returns the
@@ -142,7 +144,28 @@ fn eval_on_a_two_pair_fixture_checks_every_number() {
             assert_eq!(p.over_pairs, 0.0);
         }
     }
-    assert!(report.svg.contains("<polyline") && report.svg.contains("mean of scenes"));
+    let methods = [Method { label: "fpfh-ransac".into(), results: report.results.clone() }];
+    let charts = comparison_charts("demo", &methods, &report.summary_config).unwrap();
+    let names: Vec<&str> = charts.iter().map(|(n, _)| *n).collect();
+    assert_eq!(names, ["fmr", "success", "inliers"]);
+    match &charts[0].1 {
+        Chart::Lines(c) => {
+            let expected: Vec<(f64, f64)> = curve.iter().map(|p| (p.tau2, p.over_pairs)).collect();
+            assert_eq!(c.curves[0].points, expected, "the FMR chart plots the summary's curve");
+        }
+        Chart::Bars(_) => panic!("the FMR chart is a line chart"),
+    }
+    match &charts[1].1 {
+        Chart::Bars(c) => {
+            assert_eq!(c.categories, [summary.scenes[0].label.clone(), "all pairs".into()]);
+            let rate = Some(summary.all_pairs.success_rate);
+            assert_eq!(c.series[0].values, [rate, rate]);
+        }
+        Chart::Lines(_) => panic!("the success chart is a bar chart"),
+    }
+    for (_, chart) in &charts {
+        assert!(chart.to_svg().unwrap().contains(">fpfh-ransac</text>"));
+    }
     let lines = std::fs::read_to_string(&config.json_path).unwrap();
     assert_eq!(lines.lines().count(), 2);
 

@@ -58,6 +58,11 @@ enum Command {
     /// Train MS-SVConv on UDGE pairs from unlabelled scans (or on synthetic shapes), with
     /// validation, checkpoints, --resume and a clean stop on Ctrl-C.
     Train(commands::train::TrainArgs),
+    /// Pre-train MS-SVConv on synthetic shapes from a configs/pretrain/*.toml run file
+    /// (resumable: --resume).
+    Pretrain(commands::pretrain::PretrainArgs),
+    /// Transfer a trained model to unlabelled scans with UDGE (no poses needed; resumable).
+    Udge(commands::udge::UdgeArgs),
     /// Print a model configuration's (or model file's) architecture, parameter count and
     /// provenance.
     ModelInfo(commands::model_info::ModelInfoArgs),
@@ -78,6 +83,8 @@ fn main() -> ExitCode {
         Command::Fixtures => commands::fixtures::run(),
         Command::ModelInfo(args) => commands::model_info::run(&args),
         Command::Train(args) => commands::train::run(&args),
+        Command::Pretrain(args) => commands::pretrain::run(&args),
+        Command::Udge(args) => commands::udge::run(&args),
         Command::UdgePreview(args) => commands::udge_preview::run(&args),
     };
     match result {

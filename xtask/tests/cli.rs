@@ -316,12 +316,27 @@ fn eval_writes_table_plot_and_json_lines_and_resumes() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
     assert!(stdout.contains("| demo | 1 | 0 |"), "{stdout}");
-    let stem = format!("pairs-{}-fpfh-ransac", dir.file_name().unwrap().to_string_lossy());
-    for ext in [".md", "-fmr.svg", ".jsonl"] {
-        assert!(out.join(format!("{stem}{ext}")).is_file(), "{stem}{ext}");
+    let prefix = format!("pairs-{}-", dir.file_name().unwrap().to_string_lossy());
+    for name in ["fpfh-ransac.md", "fpfh-ransac.jsonl"] {
+        assert!(out.join(format!("{prefix}{name}")).is_file(), "{prefix}{name}");
+    }
+    for name in ["fmr", "success", "inliers"] {
+        let png = image::open(out.join(format!("{prefix}{name}.png"))).unwrap();
+        assert!(png.width() > 1000, "{name}: {}", png.width());
+        assert!(out.join(format!("{prefix}{name}.svg")).is_file());
     }
     let o = run(&["--pairs", list.to_str().unwrap()]);
     assert!(String::from_utf8_lossy(&o.stdout).contains("(1 resumed)"));
+    // A second method on the same folder joins the charts: one line (or bar) per method.
+    let o = run(&["--pairs", list.to_str().unwrap(), "--estimator", "teaser"]);
+    assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+    for name in ["fmr", "success", "inliers"] {
+        let svg = std::fs::read_to_string(out.join(format!("{prefix}{name}.svg"))).unwrap();
+        assert!(
+            svg.contains(">fpfh-ransac</text>") && svg.contains(">fpfh-teaser</text>"),
+            "{svg}"
+        );
+    }
 
     let o =
         run(&["--pairs", list.to_str().unwrap(), "--descriptor", "msvconv", "--model", "m.bin"]);

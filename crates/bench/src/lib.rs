@@ -7,7 +7,8 @@
 //! - [`metrics`]: feature-match recall, scaled registration error, RRE / RTE, the official
 //!   3DMatch registration recall with its `gt.info` reader, per-stage times;
 //! - [`report`]: per-pair results, their per-scene aggregation and the Markdown table;
-//! - [`plot`]: the SVG plot of FMR against τ2;
+//! - [`plot`]: charts of results (FMR against τ2, success per scene, inlier-ratio
+//!   histograms) as SVG and PNG;
 //! - [`render`]: pictures of registrations.
 //!
 //! The 3DMatch `gt.log` format is read by `msreg_geometry::io::gt_log`, since training-pair
@@ -16,6 +17,7 @@
 
 pub mod datasets;
 pub mod error;
+mod glyphs;
 pub mod metrics;
 pub mod plot;
 pub mod render;

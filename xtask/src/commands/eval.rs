@@ -1,6 +1,7 @@
 //! `cargo xtask eval --dataset … --root DIR`: the paper's evaluation protocol on every pair
 //! of a dataset, printing the per-scene table and writing the per-pair JSON lines, the
-//! Markdown table and the SVG plot of FMR against τ2 (the engine is `xtask::eval`).
+//! Markdown table and the comparison charts (SVG and PNG) of every method evaluated on the
+//! same dataset folder (the engine is `xtask::eval`).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -9,6 +10,7 @@ use anyhow::Context as _;
 use clap::{Args, ValueEnum};
 use msreg_bench::datasets::{Dataset, LoadOptions};
 use msreg_bench::metrics::SuccessThresholds;
+use xtask::eval::plots::{Method, comparison_charts, methods_beside};
 use xtask::eval::{EstimatorChoice, EvalConfig, run};
 use xtask::pipeline::{DescriptorChoice, NormalsTowards};
 
@@ -91,9 +93,11 @@ pub(crate) struct EvalArgs {
     /// The Markdown table (default OUT/<dataset>-<root>-<descriptor>-<estimator>.md).
     #[arg(long)]
     markdown: Option<PathBuf>,
-    /// The SVG plot of FMR against τ2 (default OUT/<dataset>-<root>-<descriptor>-<estimator>-fmr.svg).
+    /// Folder of the comparison charts `<dataset>-<root>-{fmr,success,inliers}.{svg,png}`:
+    /// every method with a results file in OUT for this dataset folder, one line or bar each
+    /// (default OUT).
     #[arg(long)]
-    svg: Option<PathBuf>,
+    plots: Option<PathBuf>,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -206,10 +210,21 @@ fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
     Ok(c)
 }
 
-/// The default name of a run's files: `<dataset>-<root folder>-<descriptor>-<estimator>`.
-fn stem(c: &EvalConfig) -> String {
+/// The part of a run's file names that names the data: `<dataset>-<root folder>-`.
+fn data_prefix(c: &EvalConfig) -> String {
     let root = c.root.file_name().map_or_else(|| "root".into(), |n| n.to_string_lossy());
-    format!("{}-{root}-{}-{}", c.dataset.name(), c.descriptor.name(), c.estimator.name())
+    format!("{}-{root}-", c.dataset.name())
+}
+
+/// The method part: `<descriptor label>-<estimator>[-icp]`.
+fn method_label(c: &EvalConfig) -> String {
+    let icp = if c.refine { "-icp" } else { "" };
+    format!("{}-{}{icp}", c.descriptor.label(), c.estimator.name())
+}
+
+/// The default name of a run's files: `<dataset>-<root folder>-<method>`.
+fn stem(c: &EvalConfig) -> String {
+    data_prefix(c) + &method_label(c)
 }
 
 pub(crate) fn run_command(args: &EvalArgs) -> anyhow::Result<ExitCode> {
@@ -217,24 +232,30 @@ pub(crate) fn run_command(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     let report = run(&c)?;
     let stem = stem(&c);
     let md_path = args.markdown.clone().unwrap_or_else(|| args.out.join(format!("{stem}.md")));
-    let svg_path = args.svg.clone().unwrap_or_else(|| args.out.join(format!("{stem}-fmr.svg")));
-    for (path, text) in [(&md_path, &report.markdown), (&svg_path, &report.svg)] {
-        if text.is_empty() {
-            continue;
-        }
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        }
-        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+    if let Some(dir) = md_path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
+    std::fs::write(&md_path, &report.markdown)
+        .with_context(|| format!("writing {}", md_path.display()))?;
     println!("{}", report.markdown);
     println!(
-        "per-pair results: {} ({} resumed); table: {}; plot: {}",
+        "per-pair results: {} ({} resumed); table: {}",
         c.json_path.display(),
         report.resumed,
-        md_path.display(),
-        svg_path.display()
+        md_path.display()
     );
+    if !report.results.is_empty() {
+        let prefix = data_prefix(&c);
+        let mut methods = methods_beside(&args.out, &prefix, &c.json_path)?;
+        methods.push(Method { label: method_label(&c), results: report.results.clone() });
+        methods.sort_by(|a, b| a.label.cmp(&b.label));
+        let title = prefix.trim_end_matches('-');
+        let plots = args.plots.as_ref().unwrap_or(&args.out);
+        for (name, chart) in comparison_charts(title, &methods, &report.summary_config)? {
+            let [svg, png] = chart.save(&plots.join(format!("{prefix}{name}")))?;
+            println!("plot: {} and {}", svg.display(), png.display());
+        }
+    }
     Ok(if report.summary.is_some() && report.failed.is_empty() {
         ExitCode::SUCCESS
     } else {

@@ -8,8 +8,10 @@ pub(crate) mod demo;
 pub(crate) mod eval;
 pub(crate) mod fixtures;
 pub(crate) mod model_info;
+pub(crate) mod pretrain;
 pub(crate) mod register;
 pub(crate) mod train;
+pub(crate) mod udge;
 pub(crate) mod udge_preview;
 
 /// The UDGE preset a command generates pairs with (`--preset`).

@@ -23,54 +23,54 @@ use super::PresetArg;
 pub(crate) struct TrainArgs {
     /// Model configuration (TOML under configs/model/) for a model trained from scratch.
     #[arg(long, conflicts_with_all = ["init", "resume"])]
-    config: Option<PathBuf>,
+    pub(crate) config: Option<PathBuf>,
     /// Start from this model file (fine-tuning, e.g. UDGE transfer).
     #[arg(long, conflicts_with = "resume")]
-    init: Option<PathBuf>,
+    pub(crate) init: Option<PathBuf>,
     /// Continue the run saved in `--checkpoint`.
     #[arg(long)]
-    resume: bool,
+    pub(crate) resume: bool,
     /// Folders of unlabelled scans (UDGE pairs, no poses needed); without any, synthetic
     /// procedural shapes are used.
     #[arg(long, num_args = 1..)]
-    scans: Vec<PathBuf>,
+    pub(crate) scans: Vec<PathBuf>,
     /// UDGE preset of the pair generation.
     #[arg(long, value_enum, default_value_t = PresetArg::ThreeDMatch)]
-    preset: PresetArg,
+    pub(crate) preset: PresetArg,
     /// Procedural shapes (with `--preset modelnet` and no `--scans`).
     #[arg(long, default_value_t = 500)]
-    shapes: usize,
+    pub(crate) shapes: usize,
     /// Total optimiser steps.
     #[arg(long)]
-    steps: u64,
+    pub(crate) steps: u64,
     /// Pairs per step.
     #[arg(long, default_value_t = 4)]
-    batch: usize,
+    pub(crate) batch: usize,
     /// Initial learning rate (default: 0.1 from scratch, 1e-3 fine-tuning).
     #[arg(long)]
-    lr: Option<f64>,
+    pub(crate) lr: Option<f64>,
     /// Steps per epoch of the learning-rate schedule (default: the source's length / batch).
     #[arg(long)]
-    steps_per_epoch: Option<usize>,
+    pub(crate) steps_per_epoch: Option<usize>,
     /// Seed of the run.
     #[arg(long, default_value_t = 0)]
-    seed: u64,
+    pub(crate) seed: u64,
     /// Pairs held out for validation (taken from the end of the source, never trained on).
     #[arg(long, default_value_t = 2)]
-    val_pairs: usize,
+    pub(crate) val_pairs: usize,
     /// Validate every N steps (and at the end).
     #[arg(long, default_value_t = 100)]
-    validate_every: u64,
+    pub(crate) validate_every: u64,
     /// Checkpoint file, rewritten atomically every `--checkpoint-every` steps, at the end and
     /// on Ctrl-C.
     #[arg(long)]
-    checkpoint: Option<PathBuf>,
+    pub(crate) checkpoint: Option<PathBuf>,
     /// Checkpoint period in steps.
     #[arg(long, default_value_t = 50)]
-    checkpoint_every: u64,
+    pub(crate) checkpoint_every: u64,
     /// The trained model file.
     #[arg(long)]
-    out: PathBuf,
+    pub(crate) out: PathBuf,
 }
 
 /// The first `len - held_out` pairs of a source: what training sees.

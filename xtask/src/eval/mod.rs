@@ -1,6 +1,6 @@
 //! `cargo xtask eval`'s engine: every pair of a dataset through describe → FMR → match →
 //! estimate (→ refine) → metrics, with the descriptor cache, resumable JSON-lines results, the
-//! per-scene table and the FMR-against-τ2 plot (../shared/SPEC.md §4.1).
+//! per-scene table, and the comparison charts of [`plots`] (../shared/SPEC.md §4.1).
 //!
 //! Per pair, on the clouds the loader returns:
 //! 1. each fragment is voxelised with normals and described ([`crate::pipeline::prepare`],
@@ -13,6 +13,7 @@
 //!    for non-consecutive pairs with a gt.info record.
 
 pub mod cache;
+pub mod plots;
 pub mod results;
 
 use std::collections::BTreeMap;
@@ -25,7 +26,6 @@ use msreg_bench::metrics::{
     FmrConfig, StageTimes, SuccessThresholds, information_error, pair_match_stats,
     registration_errors, scaled_registration_error,
 };
-use msreg_bench::plot::{Curve, line_plot_svg};
 use msreg_bench::report::{PairResult, Summary, SummaryConfig, render_markdown, summarize};
 use msreg_geometry::matcher::{MatcherConfig, MutualMatcher};
 use msreg_geometry::ports::{
@@ -154,10 +154,11 @@ impl EvalConfig {
     /// Every setting that changes a pair's result, as one string (the resume key).
     pub fn fingerprint(&self) -> String {
         format!(
-            "dataset={} descriptor={} estimator={} voxel={:?} points={} tau1={} rot<{} trans<{} \
-             normals={:?} refine={} noise_bound={:?} seed={}",
+            "dataset={} descriptor={} model={:?} estimator={} voxel={:?} points={} tau1={} \
+             rot<{} trans<{} normals={:?} refine={} noise_bound={:?} seed={}",
             self.dataset.name(),
             self.descriptor.name(),
+            self.descriptor.model(),
             self.estimator.name(),
             self.base_voxel_m.or(self.dataset.default_base_voxel_m()),
             self.num_points,
@@ -187,8 +188,8 @@ pub struct EvalReport {
     pub summary: Option<Summary>,
     /// The Markdown report.
     pub markdown: String,
-    /// The SVG plot of FMR against τ2.
-    pub svg: String,
+    /// The summary's settings (τ2, the FMR curve, thresholds), for [`plots`].
+    pub summary_config: SummaryConfig,
 }
 
 /// Runs the evaluation `config` describes.
@@ -267,8 +268,8 @@ pub fn run(config: &EvalConfig) -> anyhow::Result<EvalReport> {
         config.estimator.name(),
         if config.refine { " + icp" } else { "" }
     );
-    let (summary, markdown, svg) = report(&title, &list, &results, &failed, config)?;
-    Ok(EvalReport { list, results, failed, resumed, summary, markdown, svg })
+    let (summary, markdown, summary_config) = report(&title, &list, &results, &failed, config)?;
+    Ok(EvalReport { list, results, failed, resumed, summary, markdown, summary_config })
 }
 
 fn progress_bar(len: usize, visible: bool) -> indicatif::ProgressBar {
@@ -290,7 +291,7 @@ fn report(
     results: &[PairResult],
     failed: &[(String, String)],
     config: &EvalConfig,
-) -> anyhow::Result<(Option<Summary>, String, String)> {
+) -> anyhow::Result<(Option<Summary>, String, SummaryConfig)> {
     let mut skipped_per_scene = BTreeMap::new();
     for s in &list.skipped {
         *skipped_per_scene.entry(s.scene.clone()).or_insert(0) += 1;
@@ -320,28 +321,12 @@ fn report(
         return Ok((
             None,
             format!("### {title}\n\nNo pair was evaluated.\n{notes}"),
-            String::new(),
+            summary_config,
         ));
     }
-    let summary = summarize(results, summary_config)?;
+    let summary = summarize(results, summary_config.clone())?;
     let markdown = render_markdown(title, &summary) + &notes;
-    let curves = [
-        Curve {
-            label: "over pairs".into(),
-            points: summary.fmr_curve.iter().map(|p| (p.tau2, p.over_pairs)).collect(),
-        },
-        Curve {
-            label: "mean of scenes".into(),
-            points: summary.fmr_curve.iter().map(|p| (p.tau2, p.over_scenes)).collect(),
-        },
-    ];
-    let svg = line_plot_svg(
-        &format!("FMR against τ2 — {title}"),
-        "τ2 (inlier ratio threshold)",
-        "FMR",
-        &curves,
-    );
-    Ok((Some(summary), markdown, svg))
+    Ok((Some(summary), markdown, summary_config))
 }
 
 /// A class of skipped items for the notes under the table.

@@ -46,6 +46,29 @@ pub fn read_finished(path: &Path, fingerprint: &str) -> anyhow::Result<(Finished
     Ok((done, ignored))
 }
 
+/// The results of the most recent run in `path` (the fingerprint of its last readable line),
+/// one per `(scene, pair_id)`, in file order: how another method's run is read back for the
+/// comparison plots. Empty for a missing file or one with no readable line.
+///
+/// # Errors
+/// If the file exists but cannot be read.
+pub fn read_latest_run(path: &Path) -> anyhow::Result<Vec<PairResult>> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+    };
+    let lines: Vec<Line> = text.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
+    let Some(latest) = lines.last().map(|l| l.run.clone()) else { return Ok(Vec::new()) };
+    let mut seen = std::collections::HashSet::new();
+    Ok(lines
+        .into_iter()
+        .filter(|l| l.run == latest)
+        .filter(|l| seen.insert((l.result.scene.clone(), l.result.pair_id.clone())))
+        .map(|l| l.result)
+        .collect())
+}
+
 /// Appends results to a JSON-lines file, one flushed line per pair, from any thread.
 #[derive(Debug)]
 pub struct ResultWriter {
@@ -152,6 +175,12 @@ mod tests {
         let (done, ignored) = read_finished(&path, "run a").unwrap();
         assert_eq!((done.len(), ignored), (2, 2));
         assert!(read_finished(&dir.join("absent.jsonl"), "run a").unwrap().0.is_empty());
+        // The latest run is "run a" (last line), its pairs once each, in file order.
+        ResultWriter::open(&path, "run a").unwrap().append(&result("1")).unwrap();
+        let latest: Vec<String> =
+            read_latest_run(&path).unwrap().into_iter().map(|r| r.pair_id).collect();
+        assert_eq!(latest, ["1", "3"]);
+        assert!(read_latest_run(&dir.join("absent.jsonl")).unwrap().is_empty());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

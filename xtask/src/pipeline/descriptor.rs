@@ -33,6 +33,23 @@ impl DescriptorChoice {
             Self::Msvconv { .. } => "msvconv",
         }
     }
+
+    /// The weights file of a learned descriptor.
+    pub fn model(&self) -> Option<&std::path::Path> {
+        match self {
+            Self::Fpfh => None,
+            Self::Msvconv { model } => Some(model),
+        }
+    }
+
+    /// A label naming the method in file names and legends: `fpfh`, or `msvconv-<model file
+    /// stem>` so that runs of two models keep apart.
+    pub fn label(&self) -> String {
+        match self.model().and_then(|m| m.file_stem()) {
+            Some(stem) => format!("{}-{}", self.name(), stem.to_string_lossy()),
+            None => self.name().to_owned(),
+        }
+    }
 }
 
 /// A descriptor extractor chosen at run time.

@@ -206,9 +206,14 @@ fn depth_images(dir: &Path) -> Result<Vec<PathBuf>> {
         .collect())
 }
 
-/// `intrinsics.txt` (`key value` lines): the camera and the depth scale; the ROS default
-/// and millimetres when the file is absent.
-fn read_intrinsics(path: &Path) -> Result<(Intrinsics, f64)> {
+/// A Redwood-style `intrinsics.txt` (`key value` lines: `fx`, `fy`, `cx`, `cy`,
+/// `depth_scale`): the camera and the depth units per metre; the ROS default and millimetres
+/// for keys (or a file) that are absent.
+///
+/// # Errors
+/// [`Error::Io`] if the file exists but cannot be read, [`Error::Parse`] for a non-numeric
+/// value.
+pub fn read_intrinsics(path: &Path) -> Result<(Intrinsics, f64)> {
     let mut k = Intrinsics::ros_default();
     let mut scale = 1000.0;
     if !path.is_file() {

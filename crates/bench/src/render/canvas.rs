@@ -1,6 +1,5 @@
 //! An RGB canvas with a depth buffer: depth-shaded point splats and bitmap text.
 
-use font8x8::UnicodeFonts as _;
 use image::{Rgb, RgbImage};
 
 use super::camera::Projected;
@@ -41,10 +40,10 @@ impl Canvas {
 
     /// Writes `text` with its top-left corner at `(x_px, y_px)` on a background-coloured box
     /// (so it stays legible over points), each 8×8 glyph scaled by `scale`; characters outside
-    /// the basic Latin set are skipped.
+    /// the font are skipped.
     pub(crate) fn text(&mut self, text: &str, x_px: u32, y_px: u32, scale: u32, color: [u8; 3]) {
         let pad = scale;
-        let box_w = 8 * scale * text.chars().count() as u32 + 2 * pad;
+        let box_w = crate::glyphs::GLYPH_PX * scale * crate::glyphs::text_cells(text) + 2 * pad;
         for y in y_px.saturating_sub(pad)..(y_px + 8 * scale + pad).min(self.image.height()) {
             for x in
                 x_px.saturating_sub(pad)..(x_px.saturating_sub(pad) + box_w).min(self.image.width())
@@ -52,27 +51,14 @@ impl Canvas {
                 self.image.put_pixel(x, y, Rgb(self.background));
             }
         }
-        let mut x0 = x_px;
-        for ch in text.chars() {
-            if let Some(glyph) = font8x8::BASIC_FONTS.get(ch) {
-                for (row, bits) in glyph.iter().enumerate() {
-                    for col in 0..8u32 {
-                        if bits >> col & 1 == 1 {
-                            for dy in 0..scale {
-                                for dx in 0..scale {
-                                    let (x, y) =
-                                        (x0 + col * scale + dx, y_px + row as u32 * scale + dy);
-                                    if x < self.image.width() && y < self.image.height() {
-                                        self.image.put_pixel(x, y, Rgb(color));
-                                    }
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-            x0 += 8 * scale;
-        }
+        crate::glyphs::draw_text(
+            &mut self.image,
+            text,
+            (i64::from(x_px), i64::from(y_px)),
+            scale,
+            color,
+            false,
+        );
     }
 
     /// Draws a one-pixel vertical line at column `x_px` (panel separators).
