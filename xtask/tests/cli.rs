@@ -275,7 +275,7 @@ fn register_with_a_learned_model_file() {
     assert_eq!(report["descriptor"], "msvconv");
     assert!((report["voxel_m"].as_f64().unwrap() - 0.05).abs() < 1e-6, "{report}");
     assert!(report["n_correspondences"].as_u64().unwrap() > 0);
-    // --voxel rescales the model's grids; without --model it is a usage error.
+    // Without --model the shipped indoor model describes, on its own grids.
     let o = xtask(&[
         "register".as_ref(),
         src.as_os_str(),
@@ -284,8 +284,18 @@ fn register_with_a_learned_model_file() {
         "msvconv".as_ref(),
         "--json".as_ref(),
     ]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--model"));
+    assert!(
+        matches!(o.status.code(), Some(0 | 1)),
+        "stderr: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(report["descriptor"], "msvconv");
+    let shipped =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/msvconv-indoor-w025.safetensors");
+    let (_, file) = msreg_model::MsSvConvExtractor::from_file(&shipped).unwrap();
+    let finest = file.config.grid_sizes_m[0];
+    assert!((report["voxel_m"].as_f64().unwrap() - finest).abs() < 1e-6, "{report}");
 }
 
 /// `cargo xtask eval` end to end through the CLI: a one-pair list, the files it writes, the
@@ -337,6 +347,12 @@ fn eval_writes_table_plot_and_json_lines_and_resumes() {
             "{svg}"
         );
     }
+    let table = std::fs::read_to_string(out.join(format!("{prefix}methods.md"))).unwrap();
+    let rows: Vec<&str> = table.lines().skip(2).collect();
+    assert_eq!(rows.len(), 2, "{table}");
+    assert!(
+        rows[0].starts_with("| fpfh-ransac | 1 |") && rows[1].starts_with("| fpfh-teaser | 1 |")
+    );
 
     let o =
         run(&["--pairs", list.to_str().unwrap(), "--descriptor", "msvconv", "--model", "m.bin"]);
@@ -373,6 +389,24 @@ fn train_writes_a_self_describing_model_and_resumes() {
     assert_eq!(report["provenance"]["steps"], 3, "{report}");
     assert!(report["provenance"]["metrics"]["val_mean_inlier_ratio"].is_number(), "{report}");
     assert!(report["provenance"]["training_data"][0].as_str().unwrap().contains("procedural"));
+    // The resumed model records both commands and the time of both runs.
+    let created_by = report["provenance"]["created_by"].as_str().unwrap();
+    assert!(created_by.contains("--config") && created_by.contains("; then "), "{created_by}");
+    assert!(created_by.find("--config") < created_by.find("--resume"), "{created_by}");
+    // The checkpoint carries the same totals, so a further --resume adds to them.
+    let checkpoint = serde_json::from_slice::<serde_json::Value>(
+        &xtask(&["model-info".as_ref(), "--model".as_ref(), ckpt.as_os_str(), "--json".as_ref()])
+            .stdout,
+    )
+    .unwrap();
+    let wall = |r: &serde_json::Value| {
+        r["provenance"]["notes"]["wall_s"].as_str().unwrap().parse::<f64>().unwrap()
+    };
+    assert!(
+        wall(&report) > 0.0 && (wall(&checkpoint) - wall(&report)).abs() < 1e-9,
+        "{checkpoint}"
+    );
+    assert_eq!(checkpoint["provenance"]["created_by"], report["provenance"]["created_by"]);
     let o = train(&["--steps", "1"]);
     assert_eq!(o.status.code(), Some(2), "no --config, --init or --resume is a usage error");
     std::fs::remove_dir_all(&dir).unwrap();

@@ -1,5 +1,6 @@
 //! `cargo xtask demo`: register an embedded synthetic scan pair, and the real 3DMatch pair
-//! when `../shared/data` is present.
+//! when `../shared/data` is present, each twice: with the shipped MS-SVConv model + TEASER
+//! and with FPFH + RANSAC + ICP beside it.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -10,8 +11,12 @@ use msreg_bench::render::{RegistrationView, RenderConfig, render_registration, s
 use msreg_geometry::PointCloud;
 use msreg_geometry::io::{read_cloud, read_transform, write_ply};
 use msreg_geometry::synthetic::demo_pair;
+use msreg_model::MsSvConvExtractor;
+use msreg_robust::{Teaser, TeaserConfig};
 use nalgebra::Isometry3;
-use xtask::pipeline::{PipelineConfig, classical, evaluate};
+use xtask::pipeline::{
+    AnyEstimator, DescribeAt, Outcome, PipelineConfig, classical, evaluate, learned_with,
+};
 
 /// 3DMatch's success thresholds (rotation, translation), which the demo must meet.
 const SUCCESS_DEG_M: (f64, f64) = (15.0, 0.3);
@@ -25,12 +30,29 @@ pub(crate) struct DemoArgs {
     /// Where to write the clouds (default: target/demo under the repository).
     #[arg(long)]
     out_dir: Option<PathBuf>,
+    /// The learned descriptor's model (default: the shipped indoor model).
+    #[arg(long)]
+    model: Option<PathBuf>,
+}
+
+/// One registration method of the demo.
+enum Method<'a> {
+    /// FPFH + RANSAC + ICP at the pair's base voxel.
+    Fpfh,
+    /// The learned descriptor + TEASER (0.1 m noise bound at 2.5 cm, scaled), on the model's
+    /// grids.
+    Learned(&'a MsSvConvExtractor, &'a Path),
 }
 
 pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     let root = super::project_root();
     let out_dir = args.out_dir.clone().unwrap_or_else(|| root.join("target/demo"));
     std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+
+    let model = super::model_or_default(args.model.as_deref());
+    let (extractor, _) = MsSvConvExtractor::from_file(&model)
+        .with_context(|| format!("loading the demo's model {}", model.display()))?;
+    let methods = [Method::Learned(&extractor, &model), Method::Fpfh];
 
     let pair = demo_pair(args.seed)?;
     println!(
@@ -39,15 +61,21 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         pair.tgt.len(),
         pair.t_tgt_from_src.rotation.angle().to_degrees()
     );
-    let mut all_ok = register_and_report(
-        "synthetic",
-        &pair.src,
-        &pair.tgt,
-        &pair.t_tgt_from_src,
-        0.025,
-        args.seed,
-        &out_dir,
-    )?;
+    // (classical registered, learned registered, pairs): the exit status follows the
+    // classical pipeline, the reference every release must keep; the learned results are
+    // reported beside it, whatever the shipped model's quality (docs/MODELS.md).
+    let mut tally = Tally::default();
+    for method in &methods {
+        let ok = register_and_report(
+            "synthetic",
+            (&pair.src, &pair.tgt),
+            &pair.t_tgt_from_src,
+            method,
+            args.seed,
+            &out_dir,
+        )?;
+        tally.add(method, ok);
+    }
 
     let data = root.join("../shared/data/3dmatch");
     if data.is_dir() {
@@ -60,30 +88,104 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
             tgt.len(),
             gt.rotation.angle().to_degrees()
         );
-        all_ok &=
-            register_and_report("3dmatch-moved-pair", &src, &tgt, &gt, 0.025, args.seed, &out_dir)?;
+        for method in &methods {
+            let ok = register_and_report(
+                "3dmatch-moved-pair",
+                (&src, &tgt),
+                &gt,
+                method,
+                args.seed,
+                &out_dir,
+            )?;
+            tally.add(method, ok);
+        }
     } else {
         println!("({} not found: skipping the real 3DMatch pair)", data.display());
     }
-    Ok(if all_ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    println!(
+        "registered: fpfh {}/{}, msvconv {}/{} (model {})",
+        tally.classical,
+        tally.pairs,
+        tally.learned,
+        tally.pairs,
+        model.display()
+    );
+    Ok(if tally.classical == tally.pairs { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }
 
-#[allow(clippy::too_many_arguments, reason = "a private reporting helper")]
+/// Registrations that met the thresholds, per method.
+#[derive(Default)]
+struct Tally {
+    classical: usize,
+    learned: usize,
+    pairs: usize,
+}
+
+impl Tally {
+    fn add(&mut self, method: &Method<'_>, ok: bool) {
+        match method {
+            Method::Fpfh => {
+                self.pairs += 1;
+                self.classical += usize::from(ok);
+            }
+            Method::Learned(..) => self.learned += usize::from(ok),
+        }
+    }
+}
+
+/// Registers with `method`, prints the errors, writes the clouds and the picture; whether the
+/// registration met 3DMatch's thresholds.
 fn register_and_report(
     name: &str,
-    src: &PointCloud,
-    tgt: &PointCloud,
+    (src, tgt): (&PointCloud, &PointCloud),
     t_gt: &Isometry3<f64>,
-    base_voxel_m: f32,
+    method: &Method<'_>,
     seed: u64,
     out_dir: &Path,
 ) -> anyhow::Result<bool> {
-    let config = PipelineConfig::for_base_voxel(base_voxel_m, seed);
-    let outcome = classical(&config)?.run(src, tgt, &config)?;
-    let eval = evaluate(&outcome, t_gt, config.inlier_distance_m());
+    let (outcome, config, label, file_stem) = match method {
+        Method::Fpfh => {
+            let config = PipelineConfig::for_base_voxel(0.025, seed);
+            let outcome = classical(&config)?.run(src, tgt, &config)?;
+            (outcome, config, "fpfh + ransac + icp", name.to_owned())
+        }
+        Method::Learned(extractor, model) => {
+            let finest_m = extractor.model().config().grid_sizes_m[0];
+            let mut config = PipelineConfig::for_base_voxel(finest_m as f32, seed);
+            config.describe_at = DescribeAt::BaseGrid;
+            config.refine = false;
+            let teaser = Teaser::new(TeaserConfig {
+                noise_bound_m: 0.1 * finest_m / 0.025,
+                ..TeaserConfig::paper_3dmatch()
+            })?;
+            let pipeline = learned_with(
+                &config,
+                (*extractor).clone(),
+                model.to_path_buf(),
+                AnyEstimator::Teaser(teaser),
+            )?;
+            let outcome = pipeline.run(src, tgt, &config)?;
+            (outcome, config, "msvconv + teaser", format!("{name}-msvconv"))
+        }
+    };
+    report(name, label, &file_stem, (src, tgt), t_gt, &outcome, &config, out_dir)
+}
+
+#[allow(clippy::too_many_arguments, reason = "a private reporting helper")]
+fn report(
+    name: &str,
+    label: &str,
+    file_stem: &str,
+    (src, tgt): (&PointCloud, &PointCloud),
+    t_gt: &Isometry3<f64>,
+    outcome: &Outcome,
+    config: &PipelineConfig,
+    out_dir: &Path,
+) -> anyhow::Result<bool> {
+    let eval = evaluate(outcome, t_gt, config.inlier_distance_m());
     let ok = outcome.valid && eval.rre_deg < SUCCESS_DEG_M.0 && eval.rte_m < SUCCESS_DEG_M.1;
     println!(
-        "  {name}: {} — rotation error {:.2}°, translation error {:.3} m, {} correspondences ({:.1} % correct), {} inliers, {:.2} s",
+        "  {name}, {label:<19}: {} — rotation error {:.2}°, translation error {:.3} m, {} correspondences ({:.1} % correct), {} inliers, {:.2} s",
         if ok { "registered" } else { "FAILED" },
         eval.rre_deg,
         eval.rte_m,
@@ -97,9 +199,9 @@ fn register_and_report(
             + outcome.timings.refine,
     );
     let files = [
-        (format!("{name}_src.ply"), src.clone()),
-        (format!("{name}_tgt.ply"), tgt.clone()),
-        (format!("{name}_src_aligned.ply"), src.transformed(&outcome.t_tgt_from_src)),
+        (format!("{file_stem}_src.ply"), src.clone()),
+        (format!("{file_stem}_tgt.ply"), tgt.clone()),
+        (format!("{file_stem}_src_aligned.ply"), src.transformed(&outcome.t_tgt_from_src)),
     ];
     for (file, cloud) in &files {
         write_ply(&out_dir.join(file), cloud)?;
@@ -110,15 +212,15 @@ fn register_and_report(
         t_tgt_from_src_estimate: outcome.t_tgt_from_src,
         t_tgt_from_src_truth: Some(*t_gt),
         caption: vec![format!(
-            "{name}: fpfh + ransac + icp, {} matches, {} inliers",
+            "{name}: {label}, {} matches, {} inliers",
             outcome.matches.len(),
             outcome.estimate.inliers.len()
         )],
     };
-    let png = out_dir.join(format!("{name}.png"));
+    let png = out_dir.join(format!("{file_stem}.png"));
     save_png(&render_registration(&view, &RenderConfig::standard())?, &png)?;
     println!(
-        "  wrote {}/{name}_{{src,tgt,src_aligned}}.ply and {}",
+        "  wrote {}/{file_stem}_{{src,tgt,src_aligned}}.ply and {}",
         out_dir.display(),
         png.display()
     );

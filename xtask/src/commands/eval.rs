@@ -10,7 +10,7 @@ use anyhow::Context as _;
 use clap::{Args, ValueEnum};
 use msreg_bench::datasets::{Dataset, LoadOptions};
 use msreg_bench::metrics::SuccessThresholds;
-use xtask::eval::plots::{Method, comparison_charts, methods_beside};
+use xtask::eval::plots::{Method, comparison_charts, comparison_table, methods_beside};
 use xtask::eval::{EstimatorChoice, EvalConfig, run};
 use xtask::pipeline::{DescriptorChoice, NormalsTowards};
 
@@ -93,9 +93,9 @@ pub(crate) struct EvalArgs {
     /// The Markdown table (default OUT/<dataset>-<root>-<descriptor>-<estimator>.md).
     #[arg(long)]
     markdown: Option<PathBuf>,
-    /// Folder of the comparison charts `<dataset>-<root>-{fmr,success,inliers}.{svg,png}`:
-    /// every method with a results file in OUT for this dataset folder, one line or bar each
-    /// (default OUT).
+    /// Folder of the comparison charts `<dataset>-<root>-{fmr,success,inliers}.{svg,png}` and
+    /// table `<dataset>-<root>-methods.md`: every method with a results file in OUT for this
+    /// dataset folder, one line, bar or row each (default OUT).
     #[arg(long)]
     plots: Option<PathBuf>,
     /// No progress bar.
@@ -129,7 +129,7 @@ enum DatasetArg {
 enum DescriptorArg {
     /// Fast Point Feature Histograms.
     Fpfh,
-    /// The learned MS-SVConv descriptor (needs --model).
+    /// The learned MS-SVConv descriptor (from --model, or the shipped indoor model).
     Msvconv,
 }
 
@@ -170,9 +170,9 @@ fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
     let mut c = EvalConfig::paper(dataset, &args.root, estimator, &args.out);
     c.descriptor = match args.descriptor {
         DescriptorArg::Fpfh => DescriptorChoice::Fpfh,
-        DescriptorArg::Msvconv => DescriptorChoice::Msvconv {
-            model: args.model.clone().context("--descriptor msvconv needs --model FILE")?,
-        },
+        DescriptorArg::Msvconv => {
+            DescriptorChoice::Msvconv { model: super::model_or_default(args.model.as_deref()) }
+        }
     };
     c.load = LoadOptions {
         frame_gap: args.frame_gap,
@@ -255,6 +255,10 @@ pub(crate) fn run_command(args: &EvalArgs) -> anyhow::Result<ExitCode> {
             let [svg, png] = chart.save(&plots.join(format!("{prefix}{name}")))?;
             println!("plot: {} and {}", svg.display(), png.display());
         }
+        let table = plots.join(format!("{prefix}methods.md"));
+        std::fs::write(&table, comparison_table(&methods, &report.summary_config)?)
+            .with_context(|| format!("writing {}", table.display()))?;
+        println!("every method on this folder: {}", table.display());
     }
     Ok(if report.summary.is_some() && report.failed.is_empty() {
         ExitCode::SUCCESS

@@ -50,6 +50,15 @@ impl PresetArg {
     }
 }
 
+/// The shipped indoor model (pre-trained on synthetic shapes, UDGE-transferred to indoor
+/// RGB-D scans; docs/MODELS.md): what `--descriptor msvconv` uses without `--model`.
+pub(crate) const DEFAULT_MODEL: &str = "models/msvconv-indoor-w025.safetensors";
+
+/// `--model`, or the shipped indoor model under the repository.
+pub(crate) fn model_or_default(model: Option<&Path>) -> PathBuf {
+    model.map_or_else(|| project_root().join(DEFAULT_MODEL), Path::to_path_buf)
+}
+
 /// The repository root: xtask lives one level below it.
 pub(crate) fn project_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -36,7 +36,8 @@ pub(crate) struct RegisterArgs {
     /// Descriptor.
     #[arg(long, value_enum, default_value_t = Descriptor::Fpfh)]
     descriptor: Descriptor,
-    /// MS-SVConv model file (safetensors written by msreg), for `--descriptor msvconv`.
+    /// MS-SVConv model file (safetensors written by msreg), for `--descriptor msvconv`
+    /// (default: the shipped indoor model, models/msvconv-indoor-w025.safetensors).
     #[arg(long)]
     model: Option<PathBuf>,
     /// Robust estimator.
@@ -152,7 +153,7 @@ enum TimGraph {
 enum Descriptor {
     /// Fast Point Feature Histograms (33-d).
     Fpfh,
-    /// The learned MS-SVConv descriptor (32-d); needs `--model`.
+    /// The learned MS-SVConv descriptor (32-d), from `--model` or the shipped indoor model.
     Msvconv,
 }
 
@@ -234,7 +235,8 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
         None => classical_with(&config, estimator)?,
         Some(extractor) => {
             config.describe_at = DescribeAt::BaseGrid;
-            learned_with(&config, extractor, args.model.clone().unwrap_or_default(), estimator)?
+            let model = super::model_or_default(args.model.as_deref());
+            learned_with(&config, extractor, model, estimator)?
         }
     };
     let descriptor_name = pipeline.extractor.name().to_string();
@@ -298,10 +300,8 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
 
 /// The model of `--model`, its grids rescaled so that the finest is `--voxel` when given.
 fn load_extractor(args: &RegisterArgs) -> anyhow::Result<MsSvConvExtractor> {
-    let path = args.model.as_deref().ok_or_else(|| {
-        anyhow::anyhow!("--descriptor msvconv needs --model FILE (a model written by msreg)")
-    })?;
-    let (mut extractor, file) = MsSvConvExtractor::from_file(path)?;
+    let path = super::model_or_default(args.model.as_deref());
+    let (mut extractor, file) = MsSvConvExtractor::from_file(&path)?;
     if let Some(v) = args.voxel {
         anyhow::ensure!(
             v.is_finite() && v > 0.0,

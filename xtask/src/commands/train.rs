@@ -30,8 +30,8 @@ pub(crate) struct TrainArgs {
     /// Continue the run saved in `--checkpoint`.
     #[arg(long)]
     pub(crate) resume: bool,
-    /// Folders of unlabelled scans (UDGE pairs, no poses needed); without any, synthetic
-    /// procedural shapes are used.
+    /// Unlabelled scans, as folders (their cloud files) or files (UDGE pairs, no poses
+    /// needed); without any, synthetic procedural shapes are used.
     #[arg(long, num_args = 1..)]
     pub(crate) scans: Vec<PathBuf>,
     /// UDGE preset of the pair generation.
@@ -105,10 +105,14 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         train_on(&SyntheticShapes::new(udge, options)?, args, data)
     } else {
         let mut files = Vec::new();
-        for dir in &args.scans {
-            let source = UnlabelledScans::from_dir(dir, udge.clone(), scan_options(args))?;
-            files.extend(source.files().iter().cloned());
-            data.push(dir.display().to_string());
+        for path in &args.scans {
+            if path.is_file() {
+                files.push(path.clone());
+            } else {
+                let source = UnlabelledScans::from_dir(path, udge.clone(), scan_options(args))?;
+                files.extend(source.files().iter().cloned());
+            }
+            data.push(path.display().to_string());
         }
         let source = UnlabelledScans::from_files(files, udge, scan_options(args))?;
         train_on(&source, args, data)
@@ -167,7 +171,13 @@ fn train_on<S: PairSource>(
         (None, None, false) => anyhow::bail!("give --config FILE, --init MODEL or --resume"),
     };
     let provenance = trainer.provenance_mut();
-    provenance.created_by = std::env::args().collect::<Vec<_>>().join(" ");
+    // A resumed run keeps the command that started it: the history reproduces the model.
+    let command = std::env::args().collect::<Vec<_>>().join(" ");
+    provenance.created_by = if provenance.created_by.is_empty() {
+        command
+    } else {
+        format!("{}; then {command}", provenance.created_by)
+    };
     provenance.git_revision = git_revision();
     if provenance.training_data.is_empty() {
         provenance.training_data = data;
@@ -227,6 +237,11 @@ fn train_on<S: PairSource>(
     }
     let wall = provenance.notes.get("wall_s").and_then(|w| w.parse::<f64>().ok()).unwrap_or(0.0);
     provenance.notes.insert("wall_s".into(), format!("{:.1}", wall + summary.wall_s));
+    // The trainer wrote its last checkpoint before these totals existed: rewrite it, so that a
+    // resumed run adds its time and command to this one's.
+    if let Some(path) = &args.checkpoint {
+        trainer.save_checkpoint(path)?;
+    }
     if summary.interrupted {
         eprintln!(
             "stopped at step {}; the checkpoint is kept: re-run with --resume to continue",

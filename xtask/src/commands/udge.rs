@@ -74,6 +74,7 @@ pub(crate) struct UdgeArgs {
 pub(crate) fn run(args: &UdgeArgs) -> anyhow::Result<ExitCode> {
     let scans = collect_scans(&args.scans, &args.frames_dir)?;
     anyhow::ensure!(!scans.is_empty(), "no scan found in {}", args.scans.join(" "));
+    check_readable(&scans)?;
     eprintln!("{} unlabelled scans", scans.len());
     let checkpoint = args.checkpoint.clone().unwrap_or_else(|| default_checkpoint(&args.out));
     train::run(&TrainArgs {
@@ -94,6 +95,27 @@ pub(crate) fn run(args: &UdgeArgs) -> anyhow::Result<ExitCode> {
         checkpoint_every: args.checkpoint_every,
         out: args.out.clone(),
     })
+}
+
+/// Reads every scan once, so that a file that is not a cloud (a `.csv` list beside the
+/// scans) fails now, with its name, rather than hours into training.
+fn check_readable(scans: &[PathBuf]) -> anyhow::Result<()> {
+    use rayon::prelude::*;
+    let bad: Vec<String> = scans
+        .par_iter()
+        .filter_map(|p| match msreg_geometry::io::read_cloud(p) {
+            Ok(c) if !c.is_empty() => None,
+            Ok(_) => Some(format!("{}: no point", p.display())),
+            Err(e) => Some(format!("{e}")),
+        })
+        .collect();
+    anyhow::ensure!(
+        bad.is_empty(),
+        "{} of the scans cannot be used (narrow --scans, e.g. with a glob):\n  {}",
+        bad.len(),
+        bad.join("\n  ")
+    );
+    Ok(())
 }
 
 fn is_glob(s: &str) -> bool {

@@ -67,6 +67,35 @@ pub fn methods_beside(dir: &Path, prefix: &str, exclude: &Path) -> anyhow::Resul
     Ok(methods)
 }
 
+/// A Markdown table with one row per method, over all of its pairs: pairs, FMR at τ2, mean
+/// inlier ratio, success rate, median RRE / RTE — the numbers behind the charts.
+///
+/// # Errors
+/// As [`comparison_charts`].
+pub fn comparison_table(methods: &[Method], config: &SummaryConfig) -> anyhow::Result<String> {
+    let config = SummaryConfig { skipped_per_scene: Default::default(), ..config.clone() };
+    let mut s = format!(
+        "| method | pairs | FMR (τ2 = {}) | inlier ratio | success | RRE median (°) | RTE median (m) |\n\
+         | --- | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+        config.tau2
+    );
+    for m in methods {
+        anyhow::ensure!(!m.results.is_empty(), "method {} has no results", m.label);
+        let r = summarize(&m.results, config.clone())?.all_pairs;
+        s += &format!(
+            "| {} | {} | {:.3} | {:.3} | {:.3} | {:.2} | {:.3} |\n",
+            m.label,
+            r.pairs,
+            r.fmr,
+            r.inlier_ratio,
+            r.success_rate,
+            r.rre_median_deg,
+            r.rte_median_m
+        );
+    }
+    Ok(s)
+}
+
 /// The three charts, named `fmr`, `success` and `inliers`, for `methods` (at least one, each
 /// with results) under `title`; `config` gives τ2, the FMR curve's τ2 values and the success
 /// thresholds (already applied in each result's `success`).

@@ -42,10 +42,14 @@ impl DescriptorChoice {
         }
     }
 
-    /// A label naming the method in file names and legends: `fpfh`, or `msvconv-<model file
-    /// stem>` so that runs of two models keep apart.
+    /// A label naming the method in file names and legends: `fpfh`, or the model file's stem
+    /// (prefixed with `msvconv-` unless it starts with it) so that runs of two models keep
+    /// apart.
     pub fn label(&self) -> String {
         match self.model().and_then(|m| m.file_stem()) {
+            Some(stem) if stem.to_string_lossy().starts_with(self.name()) => {
+                stem.to_string_lossy().into_owned()
+            }
             Some(stem) => format!("{}-{}", self.name(), stem.to_string_lossy()),
             None => self.name().to_owned(),
         }

@@ -365,7 +365,7 @@ mod tests {
             .marks
             .iter()
             .filter_map(|m| match m {
-                Mark::Rect { y, w, h, .. } if *h == BAR_H - 2.0 => Some((*y, *w)),
+                Mark::Rect { y, w, h, .. } if (*h - (BAR_H - 2.0)).abs() < 1e-9 => Some((*y, *w)),
                 _ => None,
             })
             .collect();
