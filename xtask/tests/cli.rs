@@ -254,42 +254,24 @@ fn register_with_a_learned_model_file() {
     )
     .unwrap();
     trainer.save_model(&model).unwrap();
-    let o = xtask(&[
-        "register".as_ref(),
-        src.as_os_str(),
-        tgt.as_os_str(),
-        "--descriptor".as_ref(),
-        "msvconv".as_ref(),
-        "--model".as_ref(),
-        model.as_os_str(),
-        "--gt".as_ref(),
-        gt.as_os_str(),
-        "--json".as_ref(),
-    ]);
-    assert!(
-        matches!(o.status.code(), Some(0 | 1)),
-        "stderr: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    // Registers src onto tgt with the learned descriptor and `extra` flags: the JSON report.
+    let register = |extra: &[&std::ffi::OsStr]| -> serde_json::Value {
+        let mut a: Vec<&std::ffi::OsStr> = vec!["register".as_ref(), src.as_os_str()];
+        a.extend([tgt.as_os_str(), "--descriptor".as_ref(), "msvconv".as_ref()]);
+        a.extend(extra);
+        a.push("--json".as_ref());
+        let o = xtask(&a);
+        let status = o.status.code();
+        assert!(matches!(status, Some(0 | 1)), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let report =
+        register(&["--model".as_ref(), model.as_os_str(), "--gt".as_ref(), gt.as_os_str()]);
     assert_eq!(report["descriptor"], "msvconv");
     assert!((report["voxel_m"].as_f64().unwrap() - 0.05).abs() < 1e-6, "{report}");
     assert!(report["n_correspondences"].as_u64().unwrap() > 0);
     // Without --model the shipped indoor model describes, on its own grids.
-    let o = xtask(&[
-        "register".as_ref(),
-        src.as_os_str(),
-        tgt.as_os_str(),
-        "--descriptor".as_ref(),
-        "msvconv".as_ref(),
-        "--json".as_ref(),
-    ]);
-    assert!(
-        matches!(o.status.code(), Some(0 | 1)),
-        "stderr: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let report = register(&[]);
     assert_eq!(report["descriptor"], "msvconv");
     let shipped =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/msvconv-indoor-w025.safetensors");

@@ -87,6 +87,16 @@ fn dash(k: usize) -> Option<[f64; 2]> {
     }
 }
 
+/// A light grid line behind the data.
+fn grid_line(from: (f64, f64), to: (f64, f64)) -> Mark {
+    Mark::Line { points: vec![from, to], rgb: GRID, width: 1.0, dash: None }
+}
+
+/// The centre height and colour of the `k`-th legend entry.
+fn legend_row(top: f64, k: usize) -> (f64, [u8; 3]) {
+    (top + 8.0 + 18.0 * k as f64, PALETTE[k % PALETTE.len()])
+}
+
 fn invalid(reason: String) -> Error {
     Error::InvalidInput { what: "chart", reason }
 }
@@ -146,7 +156,7 @@ fn frame(
         rgb: INK,
     }];
     for (k, (label, swatch)) in labels.iter().enumerate() {
-        let y = top + 8.0 + 18.0 * k as f64;
+        let (y, _) = legend_row(top, k);
         marks.push(swatch.clone());
         marks.push(text(right + 48.0, y, &clip(label, LEGEND_CHARS), Anchor::Start));
     }
@@ -178,12 +188,7 @@ fn lines(c: &LineChart) -> Result<Layout> {
         let f = f64::from(i) / f64::from(TICKS);
         let (xv, yv) = (f * x_max, f * c.y_max);
         if i > 0 {
-            marks.push(Mark::Line {
-                points: vec![(left, py(yv)), (right, py(yv))],
-                rgb: GRID,
-                width: 1.0,
-                dash: None,
-            });
+            marks.push(grid_line((left, py(yv)), (right, py(yv))));
         }
         marks.push(text(left - 6.0, py(yv), &tick_label(yv, c.y_max), Anchor::End));
         marks.push(text(px(xv), bottom + 12.0, &tick_label(xv, x_max), Anchor::Middle));
@@ -193,8 +198,7 @@ fn lines(c: &LineChart) -> Result<Layout> {
         .iter()
         .enumerate()
         .map(|(k, curve)| {
-            let y = top + 8.0 + 18.0 * k as f64;
-            let rgb = PALETTE[k % PALETTE.len()];
+            let (y, rgb) = legend_row(top, k);
             let swatch = vec![(right + 16.0, y), (right + 42.0, y)];
             (curve.label.clone(), Mark::Line { points: swatch, rgb, width: 3.0, dash: dash(k) })
         })
@@ -255,12 +259,7 @@ fn bars(c: &BarChart) -> Result<Layout> {
     for i in 0..=TICKS {
         let v = f64::from(i) / f64::from(TICKS) * c.value_max;
         if i > 0 {
-            marks.push(Mark::Line {
-                points: vec![(px(v), top), (px(v), bottom)],
-                rgb: GRID,
-                width: 1.0,
-                dash: None,
-            });
+            marks.push(grid_line((px(v), top), (px(v), bottom)));
         }
         marks.push(text(px(v), bottom + 12.0, &tick_label(v, c.value_max), Anchor::Middle));
     }
@@ -269,8 +268,7 @@ fn bars(c: &BarChart) -> Result<Layout> {
         .iter()
         .enumerate()
         .map(|(k, s)| {
-            let y = top + 8.0 + 18.0 * k as f64;
-            let rgb = PALETTE[k % PALETTE.len()];
+            let (y, rgb) = legend_row(top, k);
             (s.label.clone(), Mark::Rect { x: right + 20.0, y: y - 4.0, w: 20.0, h: 8.0, rgb })
         })
         .collect();
