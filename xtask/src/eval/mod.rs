@@ -154,11 +154,15 @@ impl EvalConfig {
     /// Every setting that changes a pair's result, as one string (the resume key).
     pub fn fingerprint(&self) -> String {
         format!(
-            "dataset={} descriptor={} model={:?} estimator={} voxel={:?} points={} tau1={} \
-             rot<{} trans<{} normals={:?} refine={} noise_bound={:?} seed={}",
+            "dataset={} descriptor={} model={:?} model_modified={:?} estimator={} voxel={:?} \
+             points={} tau1={} rot<{} trans<{} normals={:?} refine={} noise_bound={:?} seed={}",
             self.dataset.name(),
             self.descriptor.name(),
             self.descriptor.model(),
+            // A model retrained in place is another run: its old results must not resume.
+            self.descriptor
+                .model()
+                .and_then(|m| std::fs::metadata(m).and_then(|m| m.modified()).ok()),
             self.estimator.name(),
             self.base_voxel_m.or(self.dataset.default_base_voxel_m()),
             self.num_points,
