@@ -393,3 +393,39 @@ fn train_writes_a_self_describing_model_and_resumes() {
     assert_eq!(o.status.code(), Some(2), "no --config, --init or --resume is a usage error");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `cargo xtask demo`: every pair registered twice (shipped model + TEASER, FPFH beside it), a
+/// picture per registration, and an exit status that follows the FPFH pipeline.
+#[test]
+fn demo_registers_each_pair_with_the_shipped_model_and_fpfh() {
+    let dir = scratch("demo");
+    let o = xtask(&["demo".as_ref(), "--out-dir".as_ref(), dir.as_os_str()]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{stdout}\nstderr: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let pairs = if Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/3dmatch").is_dir()
+    {
+        vec!["synthetic", "3dmatch-moved-pair"]
+    } else {
+        vec!["synthetic"]
+    };
+    for pair in &pairs {
+        for (label, stem) in
+            [("msvconv + teaser", format!("{pair}-msvconv")), ("fpfh", (*pair).into())]
+        {
+            assert!(stdout.contains(&format!("  {pair}, {label}")), "{pair} / {label}: {stdout}");
+            assert!(
+                dir.join(format!("{stem}.png")).is_file()
+                    && dir.join(format!("{stem}_src_aligned.ply")).is_file()
+            );
+        }
+    }
+    let n = pairs.len();
+    assert!(stdout.contains(&format!("registered: fpfh {n}/{n}, msvconv ")), "{stdout}");
+    assert!(stdout.contains("msvconv-indoor-w025.safetensors"), "the shipped model by default");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
