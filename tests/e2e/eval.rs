@@ -15,7 +15,7 @@ use msreg_geometry::io::write_ply;
 use msreg_geometry::synthetic::demo_pair;
 use msreg_geometry::transform::{isometry_from_matrix, matrix_rows};
 use nalgebra::{Isometry3, Matrix4, Matrix6};
-use xtask::eval::plots::{Method, comparison_charts};
+use xtask::eval::plots::{Comparison, Method};
 use xtask::eval::{EstimatorChoice, EvalConfig, run};
 
 /// Writes fragments 0, 1 (demo pair 1) and 2, 4 (demo pair 2) and their gt files; returns the
@@ -144,8 +144,8 @@ fn eval_on_a_two_pair_fixture_checks_every_number() {
             assert_eq!(p.over_pairs, 0.0);
         }
     }
-    let methods = [Method { label: "fpfh-ransac".into(), results: report.results.clone() }];
-    let charts = comparison_charts("demo", &methods, &report.summary_config).unwrap();
+    let methods = vec![Method { label: "fpfh-ransac".into(), results: report.results.clone() }];
+    let charts = Comparison::new(methods, &report.summary_config).unwrap().charts("demo").unwrap();
     let names: Vec<&str> = charts.iter().map(|(n, _)| *n).collect();
     assert_eq!(names, ["fmr", "success", "inliers"]);
     match &charts[0].1 {

@@ -149,20 +149,19 @@ mod tests {
         Correspondence { src, tgt }
     }
 
+    /// The default loss of two 2-d descriptors per side with positives (0, 0) and (1, 1).
+    fn two_point_loss(f0: [[f32; 2]; 2], f1: [[f32; 2]; 2]) -> ContrastiveLoss {
+        let f0 = Tensor::new(&f0, &Device::Cpu).unwrap();
+        let f1 = Tensor::new(&f1, &Device::Cpu).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let positives = [corr(0, 0), corr(1, 1)];
+        hardest_contrastive(&f0, &f1, &positives, &ContrastiveConfig::default(), &mut rng).unwrap()
+    }
+
     #[test]
     fn hand_computed_two_point_case() {
         // f0 = {e0, e1}, f1 = {e0, -e1}; positives (0,0), (1,1). Every row is a candidate.
-        let f0 = Tensor::new(&[[1f32, 0.0], [0.0, 1.0]], &Device::Cpu).unwrap();
-        let f1 = Tensor::new(&[[1f32, 0.0], [0.0, -1.0]], &Device::Cpu).unwrap();
-        let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let loss = hardest_contrastive(
-            &f0,
-            &f1,
-            &[corr(0, 0), corr(1, 1)],
-            &ContrastiveConfig::default(),
-            &mut rng,
-        )
-        .unwrap();
+        let loss = two_point_loss([[1.0, 0.0], [0.0, 1.0]], [[1.0, 0.0], [0.0, -1.0]]);
         // Positives: 0 and ‖e1 + e1‖² = 4 → relu(0 − .1) = 0, relu(4 − .1) = 3.9; mean 1.95.
         assert!((loss.positive - 1.95).abs() < 1e-6, "{}", loss.positive);
         // f0[0]'s nearest target is f1[0] = its positive (dropped); f0[1]'s nearest is
@@ -176,17 +175,7 @@ mod tests {
     fn close_negatives_are_penalised() {
         // Two nearly identical sources matched to two different targets: each source's
         // hardest negative is the other's positive, at distance ≈ 0.
-        let f0 = Tensor::new(&[[1f32, 0.0], [1.0, 0.0]], &Device::Cpu).unwrap();
-        let f1 = Tensor::new(&[[1f32, 0.0], [1.0, 0.0]], &Device::Cpu).unwrap();
-        let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let loss = hardest_contrastive(
-            &f0,
-            &f1,
-            &[corr(0, 0), corr(1, 1)],
-            &ContrastiveConfig::default(),
-            &mut rng,
-        )
-        .unwrap();
+        let loss = two_point_loss([[1.0, 0.0], [1.0, 0.0]], [[1.0, 0.0], [1.0, 0.0]]);
         assert!(loss.positive.abs() < 1e-9);
         // All candidates tie, so both anchors of a side pick the same first candidate: one of
         // the two picks is the anchor's own positive (dropped), the other is kept at

@@ -10,7 +10,7 @@ use anyhow::Context as _;
 use clap::{Args, ValueEnum};
 use msreg_bench::datasets::{Dataset, LoadOptions};
 use msreg_bench::metrics::SuccessThresholds;
-use xtask::eval::plots::{Method, comparison_charts, comparison_table, methods_beside};
+use xtask::eval::plots::{Comparison, Method, methods_beside};
 use xtask::eval::{EstimatorChoice, EvalConfig, run};
 use xtask::pipeline::{DescriptorChoice, NormalsTowards};
 
@@ -251,12 +251,13 @@ pub(crate) fn run_command(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         methods.sort_by(|a, b| a.label.cmp(&b.label));
         let title = prefix.trim_end_matches('-');
         let plots = args.plots.as_ref().unwrap_or(&args.out);
-        for (name, chart) in comparison_charts(title, &methods, &report.summary_config)? {
+        let comparison = Comparison::new(methods, &report.summary_config)?;
+        for (name, chart) in comparison.charts(title)? {
             let [svg, png] = chart.save(&plots.join(format!("{prefix}{name}")))?;
             println!("plot: {} and {}", svg.display(), png.display());
         }
         let table = plots.join(format!("{prefix}methods.md"));
-        std::fs::write(&table, comparison_table(&methods, &report.summary_config)?)
+        std::fs::write(&table, comparison.table())
             .with_context(|| format!("writing {}", table.display()))?;
         println!("every method on this folder: {}", table.display());
     }

@@ -195,17 +195,9 @@ fn loose_depth_frame(path: &Path) -> Option<DepthFrame> {
 /// Writes the frame's points as `frames_dir/<parent folders>-<stem>.ply` (once) and returns
 /// the file.
 fn back_project(frame: &DepthFrame, png: &Path, frames_dir: &Path) -> anyhow::Result<PathBuf> {
-    let parts: Vec<String> = png
-        .with_extension("")
-        .components()
-        .rev()
-        .take(3)
-        .map(|c| c.as_os_str().to_string_lossy().into_owned())
-        .collect::<Vec<_>>()
-        .into_iter()
-        .rev()
-        .collect();
-    let out = frames_dir.join(format!("{}.ply", parts.join("-")));
+    let stem = png.with_extension("");
+    let parts: Vec<_> = stem.components().map(|c| c.as_os_str().to_string_lossy()).collect();
+    let out = frames_dir.join(format!("{}.ply", parts[parts.len().saturating_sub(3)..].join("-")));
     if !out.is_file() {
         let cloud = frame.back_project()?;
         std::fs::create_dir_all(frames_dir)

@@ -13,7 +13,7 @@ use anyhow::Context as _;
 use msreg_bench::plot::{
     BarChart, BarSeries, Chart, Curve, LineChart, histogram_curve, round_axis_max,
 };
-use msreg_bench::report::{PairResult, SummaryConfig, summarize};
+use msreg_bench::report::{PairResult, Summary, SummaryConfig, summarize};
 
 use super::results::read_latest_run;
 
@@ -41,6 +41,7 @@ pub fn methods_beside(dir: &Path, prefix: &str, exclude: &Path) -> anyhow::Resul
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
         Err(e) => return Err(e).with_context(|| format!("listing {}", dir.display())),
     };
+    let exclude = exclude.canonicalize().unwrap_or_else(|_| exclude.to_path_buf());
     let mut files: Vec<(String, PathBuf)> = Vec::new();
     for entry in entries {
         let path = entry.with_context(|| format!("listing {}", dir.display()))?.path();
@@ -48,11 +49,8 @@ pub fn methods_beside(dir: &Path, prefix: &str, exclude: &Path) -> anyhow::Resul
         let Some(label) = name.strip_prefix(prefix).and_then(|n| n.strip_suffix(".jsonl")) else {
             continue;
         };
-        let same = |a: &Path, b: &Path| match (a.canonicalize(), b.canonicalize()) {
-            (Ok(a), Ok(b)) => a == b,
-            _ => a == b,
-        };
-        if !label.is_empty() && !same(&path, exclude) {
+        let is_current = path.canonicalize().unwrap_or_else(|_| path.clone()) == exclude;
+        if !label.is_empty() && !is_current {
             files.push((label.to_owned(), path));
         }
     }
@@ -67,108 +65,118 @@ pub fn methods_beside(dir: &Path, prefix: &str, exclude: &Path) -> anyhow::Resul
     Ok(methods)
 }
 
-/// A Markdown table with one row per method, over all of its pairs: pairs, FMR at τ2, mean
-/// inlier ratio, success rate, median RRE / RTE — the numbers behind the charts.
-///
-/// # Errors
-/// As [`comparison_charts`].
-pub fn comparison_table(methods: &[Method], config: &SummaryConfig) -> anyhow::Result<String> {
-    let config = SummaryConfig { skipped_per_scene: Default::default(), ..config.clone() };
-    let mut s = format!(
-        "| method | pairs | FMR (τ2 = {}) | inlier ratio | success | RRE median (°) | RTE median (m) |\n\
-         | --- | ---: | ---: | ---: | ---: | ---: | ---: |\n",
-        config.tau2
-    );
-    for m in methods {
-        anyhow::ensure!(!m.results.is_empty(), "method {} has no results", m.label);
-        let r = summarize(&m.results, config.clone())?.all_pairs;
-        s += &format!(
-            "| {} | {} | {:.3} | {:.3} | {:.3} | {:.2} | {:.3} |\n",
-            m.label,
-            r.pairs,
-            r.fmr,
-            r.inlier_ratio,
-            r.success_rate,
-            r.rre_median_deg,
-            r.rte_median_m
-        );
-    }
-    Ok(s)
+/// Methods with their summaries, computed once for the charts and the table.
+#[derive(Debug, Clone)]
+pub struct Comparison {
+    methods: Vec<Method>,
+    summaries: Vec<Summary>,
+    tau2: f64,
 }
 
-/// The three charts, named `fmr`, `success` and `inliers`, for `methods` (at least one, each
-/// with results) under `title`; `config` gives τ2, the FMR curve's τ2 values and the success
-/// thresholds (already applied in each result's `success`).
-///
-/// # Errors
-/// If a method has no results or its summary cannot be computed.
-pub fn comparison_charts(
-    title: &str,
-    methods: &[Method],
-    config: &SummaryConfig,
-) -> anyhow::Result<Vec<(&'static str, Chart)>> {
-    anyhow::ensure!(!methods.is_empty(), "no method to plot");
-    let config = SummaryConfig { skipped_per_scene: Default::default(), ..config.clone() };
-    let mut summaries = Vec::with_capacity(methods.len());
-    for m in methods {
-        anyhow::ensure!(!m.results.is_empty(), "method {} has no results", m.label);
-        summaries.push(summarize(&m.results, config.clone())?);
+impl Comparison {
+    /// Summarises each of `methods` (at least one, each with results) under `config`, which
+    /// gives τ2, the FMR curve's τ2 values and the success thresholds (already applied in
+    /// each result's `success`).
+    ///
+    /// # Errors
+    /// For no method, a method without results, or a summary that cannot be computed.
+    pub fn new(methods: Vec<Method>, config: &SummaryConfig) -> anyhow::Result<Self> {
+        anyhow::ensure!(!methods.is_empty(), "no method to plot");
+        let config = SummaryConfig { skipped_per_scene: Default::default(), ..config.clone() };
+        let mut summaries = Vec::with_capacity(methods.len());
+        for m in &methods {
+            anyhow::ensure!(!m.results.is_empty(), "method {} has no results", m.label);
+            summaries.push(summarize(&m.results, config.clone())?);
+        }
+        Ok(Self { methods, summaries, tau2: config.tau2 })
     }
-    let fmr = Chart::Lines(LineChart {
-        title: format!("Feature-match recall against τ2: {title}"),
-        x_label: "τ2 (inlier-ratio threshold)".into(),
-        y_label: "feature-match recall".into(),
-        y_max: 1.0,
-        curves: methods
+
+    /// A Markdown table with one row per method, over all of its pairs: pairs, FMR at τ2,
+    /// mean inlier ratio, success rate, median RRE / RTE — the numbers behind the charts.
+    pub fn table(&self) -> String {
+        let mut s = format!(
+            "| method | pairs | FMR (τ2 = {}) | inlier ratio | success | RRE median (°) | RTE median (m) |\n\
+             | --- | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+            self.tau2
+        );
+        for (m, summary) in self.methods.iter().zip(&self.summaries) {
+            let r = &summary.all_pairs;
+            s += &format!(
+                "| {} | {} | {:.3} | {:.3} | {:.3} | {:.2} | {:.3} |\n",
+                m.label,
+                r.pairs,
+                r.fmr,
+                r.inlier_ratio,
+                r.success_rate,
+                r.rre_median_deg,
+                r.rte_median_m
+            );
+        }
+        s
+    }
+
+    /// The three charts, named `fmr`, `success` and `inliers`, under `title`.
+    ///
+    /// # Errors
+    /// If a histogram cannot be built (a non-finite inlier ratio).
+    pub fn charts(&self, title: &str) -> anyhow::Result<Vec<(&'static str, Chart)>> {
+        let (methods, summaries) = (&self.methods, self.summaries.as_slice());
+        let fmr = Chart::Lines(LineChart {
+            title: format!("Feature-match recall against τ2: {title}"),
+            x_label: "τ2 (inlier-ratio threshold)".into(),
+            y_label: "feature-match recall".into(),
+            y_max: 1.0,
+            curves: methods
+                .iter()
+                .zip(summaries)
+                .map(|(m, s)| Curve {
+                    label: m.label.clone(),
+                    points: s.fmr_curve.iter().map(|p| (p.tau2, p.over_pairs)).collect(),
+                })
+                .collect(),
+        });
+        let scenes: BTreeSet<&str> =
+            summaries.iter().flat_map(|s| s.scenes.iter().map(|r| r.label.as_str())).collect();
+        let mut categories: Vec<String> = scenes.iter().map(|s| (*s).to_owned()).collect();
+        categories.push("all pairs".into());
+        let success = Chart::Bars(BarChart {
+            title: format!("Registration success per scene: {title}"),
+            value_label: "fraction of pairs registered".into(),
+            value_max: 1.0,
+            series: methods
+                .iter()
+                .zip(summaries)
+                .map(|(m, s)| BarSeries {
+                    label: m.label.clone(),
+                    values: categories
+                        .iter()
+                        .map(|c| {
+                            if c == "all pairs" {
+                                Some(s.all_pairs.success_rate)
+                            } else {
+                                s.scenes.iter().find(|r| &r.label == c).map(|r| r.success_rate)
+                            }
+                        })
+                        .collect(),
+                })
+                .collect(),
+            categories,
+        });
+        let histograms = methods
             .iter()
-            .zip(&summaries)
-            .map(|(m, s)| Curve {
-                label: m.label.clone(),
-                points: s.fmr_curve.iter().map(|p| (p.tau2, p.over_pairs)).collect(),
+            .map(|m| {
+                let ratios: Vec<f64> = m.results.iter().map(|r| r.inlier_ratio).collect();
+                histogram_curve(&m.label, &ratios, HISTOGRAM_BINS)
             })
-            .collect(),
-    });
-    let scenes: BTreeSet<&str> =
-        summaries.iter().flat_map(|s| s.scenes.iter().map(|r| r.label.as_str())).collect();
-    let mut categories: Vec<String> = scenes.iter().map(|s| (*s).to_owned()).collect();
-    categories.push("all pairs".into());
-    let success = Chart::Bars(BarChart {
-        title: format!("Registration success per scene: {title}"),
-        value_label: "fraction of pairs registered".into(),
-        value_max: 1.0,
-        series: methods
-            .iter()
-            .zip(&summaries)
-            .map(|(m, s)| BarSeries {
-                label: m.label.clone(),
-                values: categories
-                    .iter()
-                    .map(|c| {
-                        if c == "all pairs" {
-                            Some(s.all_pairs.success_rate)
-                        } else {
-                            s.scenes.iter().find(|r| &r.label == c).map(|r| r.success_rate)
-                        }
-                    })
-                    .collect(),
-            })
-            .collect(),
-        categories,
-    });
-    let histograms = methods
-        .iter()
-        .map(|m| {
-            let ratios: Vec<f64> = m.results.iter().map(|r| r.inlier_ratio).collect();
-            histogram_curve(&m.label, &ratios, HISTOGRAM_BINS)
-        })
-        .collect::<Result<Vec<Curve>, _>>()?;
-    let top = histograms.iter().flat_map(|c| c.points.iter().map(|p| p.1)).fold(0.0, f64::max);
-    let inliers = Chart::Lines(LineChart {
-        title: format!("Per-pair inlier ratio: {title}"),
-        x_label: "inlier ratio of the mutual matches".into(),
-        y_label: "fraction of pairs".into(),
-        y_max: round_axis_max(top),
-        curves: histograms,
-    });
-    Ok(vec![("fmr", fmr), ("success", success), ("inliers", inliers)])
+            .collect::<Result<Vec<Curve>, _>>()?;
+        let top = histograms.iter().flat_map(|c| c.points.iter().map(|p| p.1)).fold(0.0, f64::max);
+        let inliers = Chart::Lines(LineChart {
+            title: format!("Per-pair inlier ratio: {title}"),
+            x_label: "inlier ratio of the mutual matches".into(),
+            y_label: "fraction of pairs".into(),
+            y_max: round_axis_max(top),
+            curves: histograms,
+        });
+        Ok(vec![("fmr", fmr), ("success", success), ("inliers", inliers)])
+    }
 }
