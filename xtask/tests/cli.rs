@@ -391,6 +391,21 @@ fn train_writes_a_self_describing_model_and_resumes() {
     assert_eq!(checkpoint["provenance"]["created_by"], report["provenance"]["created_by"]);
     let o = train(&["--steps", "1"]);
     assert_eq!(o.status.code(), Some(2), "no --config, --init or --resume is a usage error");
+    let absent = dir.join("absent-pairs.toml");
+    let o = train(&[
+        "--config",
+        config.to_str().unwrap(),
+        "--steps",
+        "1",
+        "--pairs-config",
+        absent.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("absent-pairs.toml"),
+        "the missing pairs configuration is named: {stderr}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -42,9 +42,9 @@ fn quick_config(steps: u64) -> TrainConfig {
 /// A tiny model fitted to one pair: an irregular procedural shape and a copy of it rotated
 /// by 20° and shifted off the grid.
 ///
-/// The issue asks for a 10× loss fall and an inlier ratio above 0.9. Neither is reachable
-/// with the reference loss on a dense pair (docs/BENCHMARKS.md, "Overfitting one pair"): the
-/// hardest negative among 256 random candidates is often a spatial neighbour whose
+/// The issue's 10× loss fall and inlier ratio above 0.9 are met on a sparse pair (the next
+/// test); neither is reachable with the reference loss on this dense pair (docs/model.md,
+/// "Overfitting one pair"): the hardest negative among 256 random candidates is often a spatial neighbour whose
 /// descriptor is necessarily close, and the final LeakyReLU keeps descriptors near the
 /// positive orthant, where the 1.4 margin is barely attainable. Measured here: 1.51 → 0.30
 /// (5.0×) and 0.006 → 0.22 in 150 steps; 600 steps at twice the width plateau at 0.26 and
@@ -78,6 +78,37 @@ fn a_tiny_model_learns_one_pair() {
     );
     assert!(last * 4.0 <= first, "loss fell only from {first} to {last}");
     assert!(after >= 0.15 && after >= 5.0 * before, "inlier ratio {before} → {after}");
+}
+
+/// The model issue's overfit target, met on a sparse pair: the same procedural shape at a
+/// 0.45 m voxel (32 points, one per 0.45 m cell, so that most see no other point within the
+/// reach of the 8 cm grid's first convolutions) and its copy turned by 20°. There the loss reaches zero — every hardest
+/// negative beyond the 1.4 margin — and the pair's inlier ratio in eval mode is 0.957
+/// (docs/model.md, "Overfitting one pair": the eval-mode figure is below the training-mode
+/// one because BatchNorm's running variance is unbiased over the 2–4 voxels of the deepest
+/// level; seeded, so the figure is fixed for a given build).
+#[test]
+fn a_tiny_model_overfits_a_sparse_pair() {
+    let pair = common::moved_copy_pair_by(&common::shape_cloud(1, 0.45), 20.0);
+    assert_eq!(pair.src.len(), 32);
+    let mut config = quick_config(150);
+    config.sgd.lr = 0.3;
+    let mut trainer = Trainer::new(&tiny_config(), config).unwrap();
+    let test = MatchTest::default();
+    let mut losses = Vec::new();
+    trainer
+        .run(&OnePair(pair.clone()), &[], None, &AtomicBool::new(false), &mut |e| {
+            if let TrainEvent::Step(s) = e {
+                losses.push(s.loss);
+            }
+        })
+        .unwrap();
+    let first = losses[..5].iter().sum::<f64>() / 5.0;
+    let last = losses[losses.len() - 5..].iter().sum::<f64>() / 5.0;
+    let after = inlier_ratio(&trainer.extractor(), &pair, &test).unwrap();
+    eprintln!("sparse pair: loss {first:.4} → {last:.4}; inlier ratio {after:.3}");
+    assert!(last * 10.0 <= first, "loss fell only from {first} to {last}");
+    assert!(after > 0.9, "inlier ratio {after}");
 }
 
 #[test]

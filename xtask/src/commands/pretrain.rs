@@ -116,6 +116,7 @@ pub(crate) fn run(args: &PretrainArgs) -> anyhow::Result<ExitCode> {
         resume: args.resume,
         scans: Vec::new(),
         preset: PresetArg::Modelnet,
+        pairs_config: None,
         shapes: c.shapes,
         steps: args.steps.unwrap_or(c.steps),
         batch: c.batch,

@@ -37,6 +37,10 @@ pub(crate) struct TrainArgs {
     /// UDGE preset of the pair generation.
     #[arg(long, value_enum, default_value_t = PresetArg::ThreeDMatch)]
     pub(crate) preset: PresetArg,
+    /// A UDGE configuration file (the schema of configs/udge/*.toml) that replaces the
+    /// preset's pair generation; the preset still decides how scans are rescaled.
+    #[arg(long)]
+    pub(crate) pairs_config: Option<PathBuf>,
     /// Procedural shapes (with `--preset modelnet` and no `--scans`).
     #[arg(long, default_value_t = 500)]
     pub(crate) shapes: usize,
@@ -87,7 +91,10 @@ impl<S: PairSource> PairSource for Training<'_, S> {
 }
 
 pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
-    let udge = UdgeConfig::preset(args.preset.preset())?;
+    let udge = match &args.pairs_config {
+        Some(path) => UdgeConfig::load(path)?,
+        None => UdgeConfig::preset(args.preset.preset())?,
+    };
     let mut data = Vec::new();
     if args.scans.is_empty() {
         let options = ShapeOptions {
@@ -97,11 +104,7 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
             cache_shapes: 64,
             shape_seed: args.seed,
         };
-        data.push(format!(
-            "{} procedural shapes ({} preset)",
-            args.shapes,
-            args.preset.preset().name()
-        ));
+        data.push(format!("{} procedural shapes ({} pairs)", args.shapes, udge.name));
         train_on(&SyntheticShapes::new(udge, options)?, args, data)
     } else {
         let mut files = Vec::new();

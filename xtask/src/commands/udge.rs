@@ -32,6 +32,11 @@ pub(crate) struct UdgeArgs {
     /// The target domain's UDGE preset.
     #[arg(long, value_enum)]
     preset: PresetArg,
+    /// A UDGE configuration file (the schema of configs/udge/*.toml, e.g.
+    /// configs/udge/turntable.toml) replacing the preset's pair generation; `--preset` still
+    /// decides how scans are rescaled (objects to the unit sphere with `modelnet`).
+    #[arg(long)]
+    pairs_config: Option<PathBuf>,
     /// The transferred model file.
     #[arg(long)]
     out: PathBuf,
@@ -83,6 +88,7 @@ pub(crate) fn run(args: &UdgeArgs) -> anyhow::Result<ExitCode> {
         resume: args.resume,
         scans,
         preset: args.preset,
+        pairs_config: args.pairs_config.clone(),
         shapes: 0,
         steps: args.steps,
         batch: args.batch,

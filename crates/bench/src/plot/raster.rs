@@ -47,6 +47,8 @@ pub(super) fn to_image(layout: &Layout, scale: u32) -> Result<RgbImage> {
                     pixmap.stroke_path(&path, &paint(*rgb), &stroke, transform, None);
                 }
             }
+            // A zero bar has no area: tiny-skia accepts its rect but warns when filling it.
+            Mark::Rect { w, h, .. } if !(*w > 0.0 && *h > 0.0) => {}
             Mark::Rect { x, y, w, h, rgb } => {
                 if let Some(rect) = Rect::from_xywh(*x as f32, *y as f32, *w as f32, *h as f32) {
                     pixmap.fill_rect(rect, &paint(*rgb), transform, None);

@@ -1,9 +1,10 @@
 //! Every committed configuration file under `configs/udge/` loads from disk and validates,
-//! and matches the preset compiled into the crate.
+//! and matches the preset compiled into the crate (or, for the `--pairs-config` files, the
+//! preset they are derived from).
 
 use std::path::Path;
 
-use msreg_udge::presets::{Preset, UdgeConfig};
+use msreg_udge::presets::{Preset, TransformSpec, UdgeConfig};
 use msreg_udge::sources::SupervisedConfig;
 
 #[test]
@@ -16,10 +17,12 @@ fn every_config_file_loads() {
         .map(|p| p.file_stem().unwrap().to_string_lossy().into_owned())
         .collect();
     names.sort();
-    assert_eq!(names, ["3dmatch", "3dmatch-supervised", "eth", "modelnet", "tum"]);
+    assert_eq!(names, ["3dmatch", "3dmatch-supervised", "eth", "modelnet", "tum", "turntable"]);
     for name in &names {
         let path = dir.join(format!("{name}.toml"));
-        if let Some(preset) = Preset::from_name(name) {
+        if name == "turntable" {
+            assert_turntable_is_modelnet_turning_about_y(UdgeConfig::load(&path).unwrap());
+        } else if let Some(preset) = Preset::from_name(name) {
             let loaded = UdgeConfig::load(&path).unwrap();
             assert_eq!(loaded, UdgeConfig::preset(preset).unwrap(), "{name}");
             assert_eq!(loaded.name, *name);
@@ -31,4 +34,22 @@ fn every_config_file_loads() {
             );
         }
     }
+}
+
+/// The turntable pairs are the ModelNet preset with the augmentation's rotation narrowed to
+/// the vertical axis, and nothing else changed.
+fn assert_turntable_is_modelnet_turning_about_y(mut turntable: UdgeConfig) {
+    assert_eq!(turntable.name, "turntable");
+    let rotation = turntable
+        .augment
+        .iter_mut()
+        .find_map(|s| match s {
+            TransformSpec::RandomRotation { max_angle_deg } => Some(max_angle_deg),
+            _ => None,
+        })
+        .unwrap();
+    assert_eq!(*rotation, [10.0, 180.0, 10.0]);
+    *rotation = [180.0; 3];
+    turntable.name = "modelnet".into();
+    assert_eq!(turntable, UdgeConfig::preset(Preset::ModelNet).unwrap());
 }
