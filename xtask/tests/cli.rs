@@ -391,6 +391,11 @@ fn train_writes_a_self_describing_model_and_resumes() {
     assert_eq!(checkpoint["provenance"]["created_by"], report["provenance"]["created_by"]);
     let o = train(&["--steps", "1"]);
     assert_eq!(o.status.code(), Some(2), "no --config, --init or --resume is a usage error");
+    let turntable = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/udge/turntable.toml");
+    let o = train(&["--resume", "--steps", "4", "--pairs-config", turntable.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "resuming with other pairs is refused: {stderr}");
+    assert!(stderr.contains("`modelnet`") && stderr.contains("`turntable`"), "{stderr}");
     let absent = dir.join("absent-pairs.toml");
     let o = train(&[
         "--config",

@@ -105,7 +105,8 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
             shape_seed: args.seed,
         };
         data.push(format!("{} procedural shapes ({} pairs)", args.shapes, udge.name));
-        train_on(&SyntheticShapes::new(udge, options)?, args, data)
+        let pairs = udge.name.clone();
+        train_on(&SyntheticShapes::new(udge, options)?, args, data, &pairs)
     } else {
         let mut files = Vec::new();
         for path in &args.scans {
@@ -117,8 +118,9 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
             }
             data.push(path.display().to_string());
         }
+        let pairs = udge.name.clone();
         let source = UnlabelledScans::from_files(files, udge, scan_options(args))?;
-        train_on(&source, args, data)
+        train_on(&source, args, data, &pairs)
     }
 }
 
@@ -127,10 +129,13 @@ fn scan_options(args: &TrainArgs) -> ScanOptions {
     ScanOptions { sensor: SensorPosition::Origin, normalization, cache_scans: 8 }
 }
 
+/// `pairs` names the pair generation (the preset's or the `--pairs-config` file's), which a
+/// resumed run must share with the run it continues.
 fn train_on<S: PairSource>(
     source: &S,
     args: &TrainArgs,
     data: Vec<String>,
+    pairs: &str,
 ) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(args.batch > 0 && args.steps > 0, "--batch and --steps must be positive");
     anyhow::ensure!(
@@ -186,6 +191,14 @@ fn train_on<S: PairSource>(
         provenance.training_data = data;
     }
     provenance.notes.insert("threads".into(), rayon::current_num_threads().to_string());
+    // Resuming with other pairs would silently make a different run than the one recorded.
+    let started_with = provenance.notes.insert("pairs".into(), pairs.to_owned());
+    if let Some(before) = started_with.filter(|before| args.resume && before != pairs) {
+        anyhow::bail!(
+            "the checkpoint's run made its pairs with `{before}`, this command with `{pairs}`: \
+             --resume needs the --preset / --pairs-config the run started with"
+        );
+    }
 
     let stop = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&stop);
