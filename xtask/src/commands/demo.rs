@@ -65,17 +65,14 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     // classical pipeline, the reference every release must keep; the learned results are
     // reported beside it, whatever the shipped model's quality (docs/MODELS.md).
     let mut tally = Tally::default();
-    for method in &methods {
-        let ok = register_and_report(
-            "synthetic",
-            (&pair.src, &pair.tgt),
-            &pair.t_tgt_from_src,
-            method,
-            args.seed,
-            &out_dir,
-        )?;
-        tally.add(method, ok);
-    }
+    let mut register_each = |name: &str, clouds, t_gt: &Isometry3<f64>| -> anyhow::Result<()> {
+        for method in &methods {
+            let ok = register_and_report(name, clouds, t_gt, method, args.seed, &out_dir)?;
+            tally.add(method, ok);
+        }
+        Ok(())
+    };
+    register_each("synthetic", (&pair.src, &pair.tgt), &pair.t_tgt_from_src)?;
 
     let data = root.join("../shared/data/3dmatch");
     if data.is_dir() {
@@ -88,17 +85,7 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
             tgt.len(),
             gt.rotation.angle().to_degrees()
         );
-        for method in &methods {
-            let ok = register_and_report(
-                "3dmatch-moved-pair",
-                (&src, &tgt),
-                &gt,
-                method,
-                args.seed,
-                &out_dir,
-            )?;
-            tally.add(method, ok);
-        }
+        register_each("3dmatch-moved-pair", (&src, &tgt), &gt)?;
     } else {
         println!("({} not found: skipping the real 3DMatch pair)", data.display());
     }
@@ -155,7 +142,7 @@ fn register_and_report(
             config.describe_at = DescribeAt::BaseGrid;
             config.refine = false;
             let teaser = Teaser::new(TeaserConfig {
-                noise_bound_m: 0.1 * finest_m / 0.025,
+                noise_bound_m: config.teaser_noise_bound_m(),
                 ..TeaserConfig::paper_3dmatch()
             })?;
             let pipeline = learned_with(

@@ -192,10 +192,13 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
 
     let learned = match args.descriptor {
         Descriptor::Fpfh => None,
-        Descriptor::Msvconv => Some(load_extractor(args)?),
+        Descriptor::Msvconv => {
+            let model = super::model_or_default(args.model.as_deref());
+            Some((load_extractor(&model, args.voxel)?, model))
+        }
     };
     let (base_voxel_m, voxel_auto) = match (args.voxel, &learned) {
-        (None, Some(extractor)) => (extractor.model().config().grid_sizes_m[0] as f32, false),
+        (None, Some((extractor, _))) => (extractor.model().config().grid_sizes_m[0] as f32, false),
         (Some(v), _) => {
             anyhow::ensure!(
                 v.is_finite() && v > 0.0,
@@ -233,9 +236,8 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
     let estimator_name = estimator.name().to_string();
     let pipeline = match learned {
         None => classical_with(&config, estimator)?,
-        Some(extractor) => {
+        Some((extractor, model)) => {
             config.describe_at = DescribeAt::BaseGrid;
-            let model = super::model_or_default(args.model.as_deref());
             learned_with(&config, extractor, model, estimator)?
         }
     };
@@ -298,11 +300,10 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
     Ok(if outcome.valid { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }
 
-/// The model of `--model`, its grids rescaled so that the finest is `--voxel` when given.
-fn load_extractor(args: &RegisterArgs) -> anyhow::Result<MsSvConvExtractor> {
-    let path = super::model_or_default(args.model.as_deref());
-    let (mut extractor, file) = MsSvConvExtractor::from_file(&path)?;
-    if let Some(v) = args.voxel {
+/// The model at `path`, its grids rescaled so that the finest is `voxel` (`--voxel`) when given.
+fn load_extractor(path: &Path, voxel: Option<f32>) -> anyhow::Result<MsSvConvExtractor> {
+    let (mut extractor, file) = MsSvConvExtractor::from_file(path)?;
+    if let Some(v) = voxel {
         anyhow::ensure!(
             v.is_finite() && v > 0.0,
             "--voxel must be a positive length in metres, got {v}"

@@ -95,6 +95,7 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         Some(path) => UdgeConfig::load(path)?,
         None => UdgeConfig::preset(args.preset.preset())?,
     };
+    let pairs = udge.name.clone();
     let mut data = Vec::new();
     if args.scans.is_empty() {
         let options = ShapeOptions {
@@ -104,8 +105,7 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
             cache_shapes: 64,
             shape_seed: args.seed,
         };
-        data.push(format!("{} procedural shapes ({} pairs)", args.shapes, udge.name));
-        let pairs = udge.name.clone();
+        data.push(format!("{} procedural shapes ({pairs} pairs)", args.shapes));
         train_on(&SyntheticShapes::new(udge, options)?, args, data, &pairs)
     } else {
         let mut files = Vec::new();
@@ -118,7 +118,6 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
             }
             data.push(path.display().to_string());
         }
-        let pairs = udge.name.clone();
         let source = UnlabelledScans::from_files(files, udge, scan_options(args))?;
         train_on(&source, args, data, &pairs)
     }

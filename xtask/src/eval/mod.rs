@@ -383,11 +383,10 @@ fn described_cloud<'a>(prepared: &'a Prepared, p: &PipelineConfig) -> &'a PointC
 }
 
 fn estimator(config: &EvalConfig, p: &PipelineConfig) -> anyhow::Result<AnyEstimator> {
-    let scale = f64::from(p.base_voxel_m) / 0.025;
     Ok(match config.estimator {
         EstimatorChoice::Ransac => AnyEstimator::Ransac(classical_ransac(p)?),
         EstimatorChoice::Teaser => AnyEstimator::Teaser(Teaser::new(TeaserConfig {
-            noise_bound_m: config.noise_bound_m.unwrap_or(0.1 * scale),
+            noise_bound_m: config.noise_bound_m.unwrap_or_else(|| p.teaser_noise_bound_m()),
             ..TeaserConfig::paper_3dmatch()
         })?),
         EstimatorChoice::Fgr => AnyEstimator::Fgr(Fgr::new(FgrConfig {

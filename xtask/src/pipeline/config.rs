@@ -88,6 +88,16 @@ impl PipelineConfig {
     /// The inlier distance of the paper's inlier ratio: 0.1 m at 3DMatch's 2.5 cm base voxel,
     /// scaled with the base voxel for other data.
     pub fn inlier_distance_m(&self) -> f64 {
-        0.1 * f64::from(self.base_voxel_m) / 0.025
+        self.scaled_from_3dmatch_m(0.1)
+    }
+
+    /// TEASER's noise bound in the paper's protocol: also 0.1 m at 2.5 cm, scaled the same way.
+    pub fn teaser_noise_bound_m(&self) -> f64 {
+        self.scaled_from_3dmatch_m(0.1)
+    }
+
+    /// A length given for 3DMatch's 2.5 cm base voxel, scaled to this base voxel.
+    fn scaled_from_3dmatch_m(&self, at_3dmatch_m: f64) -> f64 {
+        at_3dmatch_m * f64::from(self.base_voxel_m) / 0.025
     }
 }
