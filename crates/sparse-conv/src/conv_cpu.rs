@@ -16,9 +16,10 @@ use crate::simd::{gather_rows, scatter_add_rows};
 /// (rows × 128 channels) in L2.
 const ROWS_PER_BLOCK: usize = 256;
 
-/// Destination rows per block of the weight gradient: about 900 pairs per offset on surface
-/// data, enough for an efficient `c_in × c_out` GEMM over them.
-const ROWS_PER_WEIGHT_BLOCK: usize = 2048;
+/// Destination rows per block of the weight gradient: about 450 pairs per offset on surface
+/// data, enough for an efficient `c_in × c_out` GEMM over them, and blocks small enough
+/// (19 on a 20k-voxel fragment) that the lanes get nearly equal work.
+const ROWS_PER_WEIGHT_BLOCK: usize = 1024;
 
 /// Independent accumulators of the weight gradient: enough to balance a few threads, few
 /// enough that the accumulators (`lanes × offsets × c_in × c_out`) stay small.
@@ -148,6 +149,13 @@ pub(crate) fn gather_gemm_scatter<T: Scalar>(
     dst
 }
 
+/// The blocks lane `lane` of `lanes` sums: an even split, lane sizes differing by at most one
+/// block. (Ceil-sized lanes left lanes idle, 10 blocks in 8 lanes filled only 5, which capped
+/// the 2-thread speed-up of the weight gradient near 1.7×.)
+fn lane_blocks(lane: usize, lanes: usize, n_blocks: usize) -> std::ops::Range<usize> {
+    lane * n_blocks / lanes..(lane + 1) * n_blocks / lanes
+}
+
 /// `dW_k = Σ_{(s, d) ∈ pairs_k} x[s]ᵀ · dy[d]`, the weight gradient of
 /// [`gather_gemm_scatter`] with `src = x` and `dst`'s gradient `dy`. Returns
 /// `(offsets, c_x, c_dy)` row-major.
@@ -174,14 +182,13 @@ pub(crate) fn weight_grad<T: Scalar>(
     }
     let n_blocks = n_dst.div_ceil(ROWS_PER_WEIGHT_BLOCK);
     let lanes = WEIGHT_GRAD_LANES.min(n_blocks);
-    let blocks_per_lane = n_blocks.div_ceil(lanes);
     let bounds = block_bounds(map, transposed, ROWS_PER_WEIGHT_BLOCK, n_blocks);
     let partials: Vec<Vec<T>> = (0..lanes)
         .into_par_iter()
         .map(|lane| {
             let mut acc = vec![T::ZERO; n_offsets * w_len];
             let (mut x_buf, mut dy_buf) = (Vec::new(), Vec::new());
-            let blocks = lane * blocks_per_lane..((lane + 1) * blocks_per_lane).min(n_blocks);
+            let blocks = lane_blocks(lane, lanes, n_blocks);
             for block in blocks {
                 for (k, pairs) in map.pairs().iter().enumerate() {
                     let (gather, scatter) = roles(pairs, transposed);
@@ -207,4 +214,23 @@ pub(crate) fn weight_grad<T: Scalar>(
         }
     });
     dw
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lanes_split_the_blocks_evenly_and_completely() {
+        for n_blocks in 1..100 {
+            let lanes = WEIGHT_GRAD_LANES.min(n_blocks);
+            let ranges: Vec<_> = (0..lanes).map(|l| lane_blocks(l, lanes, n_blocks)).collect();
+            assert_eq!(ranges[0].start, 0);
+            assert_eq!(ranges[lanes - 1].end, n_blocks);
+            assert!(ranges.windows(2).all(|w| w[0].end == w[1].start), "{n_blocks}: {ranges:?}");
+            let sizes: Vec<usize> = ranges.iter().map(|r| r.len()).collect();
+            let (lo, hi) = (sizes.iter().min().unwrap(), sizes.iter().max().unwrap());
+            assert!(*lo >= 1 && hi - lo <= 1, "{n_blocks} blocks: lane sizes {sizes:?}");
+        }
+    }
 }
