@@ -39,6 +39,21 @@ fn quick_config(steps: u64) -> TrainConfig {
     TrainConfig { batch_pairs: 1, ..TrainConfig::from_scratch(steps, 7) }
 }
 
+/// Runs `trainer` to its end on `source`: the steps run and the mean loss of the first and
+/// of the last five steps.
+fn fit(trainer: &mut Trainer, source: &OnePair) -> (u64, f64, f64) {
+    let mut losses = Vec::new();
+    let summary = trainer
+        .run(source, &[], None, &AtomicBool::new(false), &mut |e| {
+            if let TrainEvent::Step(s) = e {
+                losses.push(s.loss);
+            }
+        })
+        .unwrap();
+    let mean = |l: &[f64]| l.iter().sum::<f64>() / l.len() as f64;
+    (summary.steps, mean(&losses[..5]), mean(&losses[losses.len() - 5..]))
+}
+
 /// A tiny model fitted to one pair: an irregular procedural shape and a copy of it rotated
 /// by 20° and shifted off the grid.
 ///
@@ -60,17 +75,8 @@ fn a_tiny_model_learns_one_pair() {
     let mut trainer = Trainer::new(&model, config).unwrap();
     let test = MatchTest::default();
     let before = inlier_ratio(&trainer.extractor(), &pair, &test).unwrap();
-    let mut losses = Vec::new();
-    let summary = trainer
-        .run(&source, &[], None, &AtomicBool::new(false), &mut |e| {
-            if let TrainEvent::Step(s) = e {
-                losses.push(s.loss);
-            }
-        })
-        .unwrap();
-    assert_eq!(summary.steps, 150);
-    let first = losses[..5].iter().sum::<f64>() / 5.0;
-    let last = losses[losses.len() - 5..].iter().sum::<f64>() / 5.0;
+    let (steps, first, last) = fit(&mut trainer, &source);
+    assert_eq!(steps, 150);
     let after = inlier_ratio(&trainer.extractor(), &pair, &test).unwrap();
     eprintln!(
         "{} points: loss {first:.4} → {last:.4}; inlier ratio {before:.3} → {after:.3}",
@@ -95,16 +101,7 @@ fn a_tiny_model_overfits_a_sparse_pair() {
     config.sgd.lr = 0.3;
     let mut trainer = Trainer::new(&tiny_config(), config).unwrap();
     let test = MatchTest::default();
-    let mut losses = Vec::new();
-    trainer
-        .run(&OnePair(pair.clone()), &[], None, &AtomicBool::new(false), &mut |e| {
-            if let TrainEvent::Step(s) = e {
-                losses.push(s.loss);
-            }
-        })
-        .unwrap();
-    let first = losses[..5].iter().sum::<f64>() / 5.0;
-    let last = losses[losses.len() - 5..].iter().sum::<f64>() / 5.0;
+    let (_, first, last) = fit(&mut trainer, &OnePair(pair.clone()));
     let after = inlier_ratio(&trainer.extractor(), &pair, &test).unwrap();
     eprintln!("sparse pair: loss {first:.4} → {last:.4}; inlier ratio {after:.3}");
     assert!(last * 10.0 <= first, "loss fell only from {first} to {last}");
