@@ -101,7 +101,12 @@ fn gemm_gflops(m: usize, n: usize, k: usize, threads: usize, repeats: usize) -> 
     Ok(2.0 * (m * n * k) as f64 / (ms * 1e6))
 }
 
-/// Runs every case of `config`.
+/// Runs every case of `config` on a rayon pool of `config.threads`.
+///
+/// candle runs its element-wise ops (autograd's gradient accumulation, the loss of the
+/// forward + backward case) on a pool of its own, sized once from `CANDLE_NUM_THREADS` (else
+/// the core count): set it to `config.threads` before the first candle op for a true
+/// `threads`-thread figure (`cargo xtask bench sparse-conv` does).
 ///
 /// # Errors
 /// [`Error::Unsupported`] if the pool cannot be built; coordinate errors for invalid scenes.

@@ -67,6 +67,15 @@ fn block_bounds(
         .collect()
 }
 
+/// A vector of `len` zeros, written by every thread of the pool. The allocator hands back
+/// reused (dirty) memory, so `vec![0; len]` is a memset on one thread: at 54k × 64 it was a
+/// serial 14 MB pass in front of every forward and data-gradient call.
+fn par_zeroed<T: Scalar>(len: usize) -> Vec<T> {
+    let mut v = Vec::with_capacity(len);
+    v.par_extend(rayon::iter::repeat_n(T::ZERO, len));
+    v
+}
+
 /// Copies rows `rows` of the row-major `src` (`cols` wide) into `buf`.
 fn gather_into<T: Scalar>(src: &[T], cols: usize, rows: &[u32], buf: &mut Vec<T>) {
     // Reused buffers only grow, so this zero-fills at most once per size.
@@ -113,7 +122,7 @@ pub(crate) fn gather_gemm_scatter<T: Scalar>(
     dims: ConvDims,
 ) -> Vec<T> {
     let ConvDims { c_src, c_dst, n_dst } = dims;
-    let mut dst = vec![T::ZERO; n_dst * c_dst];
+    let mut dst = par_zeroed(n_dst * c_dst);
     if c_dst == 0 || n_dst == 0 {
         return dst;
     }
@@ -149,11 +158,29 @@ pub(crate) fn gather_gemm_scatter<T: Scalar>(
     dst
 }
 
-/// The blocks lane `lane` of `lanes` sums: an even split, lane sizes differing by at most one
-/// block. (Ceil-sized lanes left lanes idle, 10 blocks in 8 lanes filled only 5, which capped
-/// the 2-thread speed-up of the weight gradient near 1.7×.)
-fn lane_blocks(lane: usize, lanes: usize, n_blocks: usize) -> std::ops::Range<usize> {
-    lane * n_blocks / lanes..(lane + 1) * n_blocks / lanes
+/// Splits blocks `0..block_pairs.len()` into `lanes` consecutive ranges of about equal pair
+/// counts (`block_pairs[b]`: the pairs of block `b` over all offsets): lane `i` starts at the
+/// block boundary nearest to `i / lanes` of all pairs, so a lane's pairs differ from the
+/// mean by at most one block's. Equal block counts per lane balanced blocks, not work: pair
+/// counts differ between blocks (surface density, the scene's border), and a lane with one
+/// heavy block more kept the other thread idle.
+fn lane_ranges(block_pairs: &[usize], lanes: usize) -> Vec<std::ops::Range<usize>> {
+    let total: usize = block_pairs.iter().sum();
+    let mut starts = vec![0];
+    let (mut b, mut prefix) = (0, 0);
+    for lane in 1..lanes {
+        let target = lane * total / lanes;
+        while b < block_pairs.len() && prefix + block_pairs[b] <= target {
+            prefix += block_pairs[b];
+            b += 1;
+        }
+        // `prefix <= target < prefix + block_pairs[b]`: start before or after block `b`,
+        // whichever is nearer. Targets grow, so the starts never go back.
+        let after = b < block_pairs.len() && 2 * (target - prefix) > block_pairs[b];
+        starts.push(if after { b + 1 } else { b });
+    }
+    starts.push(block_pairs.len());
+    starts.windows(2).map(|w| w[0]..w[1]).collect()
 }
 
 /// `dW_k = Σ_{(s, d) ∈ pairs_k} x[s]ᵀ · dy[d]`, the weight gradient of
@@ -183,12 +210,13 @@ pub(crate) fn weight_grad<T: Scalar>(
     let n_blocks = n_dst.div_ceil(ROWS_PER_WEIGHT_BLOCK);
     let lanes = WEIGHT_GRAD_LANES.min(n_blocks);
     let bounds = block_bounds(map, transposed, ROWS_PER_WEIGHT_BLOCK, n_blocks);
-    let partials: Vec<Vec<T>> = (0..lanes)
+    let block_pairs: Vec<usize> =
+        (0..n_blocks).map(|b| bounds.iter().map(|kb| kb[b + 1] - kb[b]).sum()).collect();
+    let partials: Vec<Vec<T>> = lane_ranges(&block_pairs, lanes)
         .into_par_iter()
-        .map(|lane| {
+        .map(|blocks| {
             let mut acc = vec![T::ZERO; n_offsets * w_len];
             let (mut x_buf, mut dy_buf) = (Vec::new(), Vec::new());
-            let blocks = lane_blocks(lane, lanes, n_blocks);
             for block in blocks {
                 for (k, pairs) in map.pairs().iter().enumerate() {
                     let (gather, scatter) = roles(pairs, transposed);
@@ -221,16 +249,36 @@ mod tests {
     use super::*;
 
     #[test]
-    fn lanes_split_the_blocks_evenly_and_completely() {
+    fn lanes_cover_the_blocks_in_order_with_balanced_pairs() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         for n_blocks in 1..100 {
-            let lanes = WEIGHT_GRAD_LANES.min(n_blocks);
-            let ranges: Vec<_> = (0..lanes).map(|l| lane_blocks(l, lanes, n_blocks)).collect();
-            assert_eq!(ranges[0].start, 0);
-            assert_eq!(ranges[lanes - 1].end, n_blocks);
-            assert!(ranges.windows(2).all(|w| w[0].end == w[1].start), "{n_blocks}: {ranges:?}");
-            let sizes: Vec<usize> = ranges.iter().map(|r| r.len()).collect();
-            let (lo, hi) = (sizes.iter().min().unwrap(), sizes.iter().max().unwrap());
-            assert!(*lo >= 1 && hi - lo <= 1, "{n_blocks} blocks: lane sizes {sizes:?}");
+            // Equal blocks (the old block-count split's case), then uneven ones with empty
+            // blocks among them.
+            for uneven in [false, true] {
+                let block_pairs: Vec<usize> = (0..n_blocks)
+                    .map(|_| if uneven { rng.random_range(0..2000) } else { 700 })
+                    .collect();
+                let lanes = WEIGHT_GRAD_LANES.min(n_blocks);
+                let ranges = lane_ranges(&block_pairs, lanes);
+                assert_eq!(ranges.len(), lanes);
+                assert_eq!(ranges[0].start, 0);
+                assert_eq!(ranges[lanes - 1].end, n_blocks);
+                assert!(ranges.windows(2).all(|w| w[0].end == w[1].start), "{ranges:?}");
+                let total: usize = block_pairs.iter().sum();
+                let heaviest = *block_pairs.iter().max().unwrap();
+                for r in &ranges {
+                    let pairs: usize = block_pairs[r.clone()].iter().sum();
+                    let mean = total as f64 / lanes as f64;
+                    assert!(
+                        (pairs as f64 - mean).abs() <= heaviest as f64 + 1.0,
+                        "{n_blocks} blocks: lane {r:?} has {pairs} pairs, mean {mean}"
+                    );
+                }
+                if !uneven {
+                    assert!(ranges.iter().all(|r| !r.is_empty()), "{ranges:?}");
+                }
+            }
         }
     }
 }

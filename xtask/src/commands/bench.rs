@@ -298,6 +298,19 @@ fn sparse_conv(args: &SparseConvArgs) -> anyhow::Result<ExitCode> {
         args.threads > 0 && args.repeats > 0,
         "--threads and --repeats must be positive"
     );
+    let threads = args.threads.to_string();
+    if std::env::var("CANDLE_NUM_THREADS").ok().as_deref() != Some(threads.as_str()) {
+        // candle sizes its own element-wise pool (autograd's gradient accumulation, the
+        // loss) once, from CANDLE_NUM_THREADS or else from the core count, so without this a
+        // `--threads 1` run timed that glue on every core. Run again with both pools pinned.
+        let status = Command::new(std::env::current_exe()?)
+            .args(std::env::args_os().skip(1))
+            .env("CANDLE_NUM_THREADS", &threads)
+            .env("RAYON_NUM_THREADS", &threads)
+            .status()
+            .context("re-running the benchmark with CANDLE_NUM_THREADS set")?;
+        return Ok(if status.success() { ExitCode::SUCCESS } else { ExitCode::FAILURE });
+    }
     let root = super::project_root();
     let mut scenes =
         vec![("synthetic_indoor_2.5cm".to_string(), synthetic_indoor_scene(0.025, 0.25, 1))];
@@ -360,6 +373,7 @@ fn sparse_conv(args: &SparseConvArgs) -> anyhow::Result<ExitCode> {
         }
     }
     if let Some(map) = report.as_object_mut() {
+        map.insert("candle_threads".into(), args.threads.into());
         map.insert("uptime".into(), uptime().into());
     }
     if args.json {
