@@ -30,7 +30,10 @@ fn read_xyz_ply(path: &std::path::Path) -> Option<Vec<[f32; 3]>> {
 
 /// `MSREG_TIMING=1`: 64 → 64 on the synthetic scene; `MSREG_TIMING=full`: 32, 64 and 128
 /// channels on the synthetic scene and on 3DMatch `7-scenes-redkitchen/cloud_bin_0` (2.5 cm),
-/// each at 1 and 2 threads, printed as the benchmark's JSON (run in release, alone).
+/// each at 1 and 2 threads, printed as the benchmark's JSON (run in release, alone). Both
+/// thread counts share this process's candle element-wise pool (sized once, from
+/// `CANDLE_NUM_THREADS`), so the 1-thread forward + backward is not a true 1-thread figure;
+/// `cargo xtask bench sparse-conv` is the acceptance measurement.
 #[test]
 fn timing_sparse_conv_cases() {
     let mode = std::env::var("MSREG_TIMING").ok();
