@@ -414,8 +414,9 @@ fn train_writes_a_self_describing_model_and_resumes() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// `cargo xtask demo`: every pair registered twice (shipped model + TEASER, FPFH beside it), a
-/// picture per registration, and an exit status that follows the FPFH pipeline.
+/// `cargo xtask demo`: every pair registered twice (shipped model + TEASER, FPFH beside it,
+/// both + ICP) with the robust estimate's own error shown beside the refined one, a picture per
+/// registration, and an exit status that follows the FPFH pipeline.
 #[test]
 fn demo_registers_each_pair_with_the_shipped_model_and_fpfh() {
     let dir = scratch("demo");
@@ -435,9 +436,13 @@ fn demo_registers_each_pair_with_the_shipped_model_and_fpfh() {
     };
     for pair in &pairs {
         for (label, stem) in
-            [("msvconv + teaser", format!("{pair}-msvconv")), ("fpfh", (*pair).into())]
+            [("msvconv + teaser + icp", format!("{pair}-msvconv")), ("fpfh", (*pair).into())]
         {
-            assert!(stdout.contains(&format!("  {pair}, {label}")), "{pair} / {label}: {stdout}");
+            let line = stdout
+                .lines()
+                .find(|l| l.starts_with(&format!("  {pair}, {label}")))
+                .unwrap_or_else(|| panic!("{pair} / {label}: {stdout}"));
+            assert!(line.contains("(estimator alone "), "no pre-ICP error: {line}");
             assert!(
                 dir.join(format!("{stem}.png")).is_file()
                     && dir.join(format!("{stem}_src_aligned.ply")).is_file()

@@ -1,6 +1,7 @@
 //! `cargo xtask demo`: register an embedded synthetic scan pair, and the real 3DMatch pair
 //! when `../shared/data` is present, each twice: with the shipped MS-SVConv model + TEASER
-//! and with FPFH + RANSAC + ICP beside it.
+//! and with FPFH + RANSAC beside it, both refined by ICP as `cargo xtask register` does by
+//! default (the robust estimate's own error is printed before ICP's).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -10,6 +11,7 @@ use clap::Args;
 use msreg_bench::render::{RegistrationView, RenderConfig, render_registration, save_png};
 use msreg_geometry::PointCloud;
 use msreg_geometry::io::{read_cloud, read_transform, write_ply};
+use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
 use msreg_geometry::synthetic::demo_pair;
 use msreg_model::MsSvConvExtractor;
 use msreg_robust::{Teaser, TeaserConfig};
@@ -40,7 +42,7 @@ enum Method<'a> {
     /// FPFH + RANSAC + ICP at the pair's base voxel.
     Fpfh,
     /// The learned descriptor + TEASER (0.1 m noise bound at 2.5 cm, scaled), on the model's
-    /// grids.
+    /// grids, + ICP.
     Learned(&'a MsSvConvExtractor, &'a Path),
 }
 
@@ -140,7 +142,6 @@ fn register_and_report(
             let finest_m = extractor.model().config().grid_sizes_m[0];
             let mut config = PipelineConfig::for_base_voxel(finest_m as f32, seed);
             config.describe_at = DescribeAt::BaseGrid;
-            config.refine = false;
             let teaser = Teaser::new(TeaserConfig {
                 noise_bound_m: config.teaser_noise_bound_m(),
                 ..TeaserConfig::paper_3dmatch()
@@ -152,7 +153,7 @@ fn register_and_report(
                 AnyEstimator::Teaser(teaser),
             )?;
             let outcome = pipeline.run(src, tgt, &config)?;
-            (outcome, config, "msvconv + teaser", format!("{name}-msvconv"))
+            (outcome, config, "msvconv + teaser + icp", format!("{name}-msvconv"))
         }
     };
     report(name, label, &file_stem, (src, tgt), t_gt, &outcome, &config, out_dir)
@@ -171,8 +172,17 @@ fn report(
 ) -> anyhow::Result<bool> {
     let eval = evaluate(outcome, t_gt, config.inlier_distance_m());
     let ok = outcome.valid && eval.rre_deg < SUCCESS_DEG_M.0 && eval.rte_m < SUCCESS_DEG_M.1;
+    // ICP can rescue a coarse estimate or hide a descriptor's weakness: show both.
+    let before_icp = match outcome.refinement {
+        Some(_) => format!(
+            " (estimator alone {:.2}°, {:.3} m)",
+            rotation_error_deg(&outcome.estimate.t_tgt_from_src, t_gt),
+            translation_error_m(&outcome.estimate.t_tgt_from_src, t_gt)
+        ),
+        None => String::new(),
+    };
     println!(
-        "  {name}, {label:<19}: {} — rotation error {:.2}°, translation error {:.3} m, {} correspondences ({:.1} % correct), {} inliers, {:.2} s",
+        "  {name}, {label:<22}: {} — rotation error {:.2}°, translation error {:.3} m{before_icp}, {} correspondences ({:.1} % correct), {} inliers, {:.2} s",
         if ok { "registered" } else { "FAILED" },
         eval.rre_deg,
         eval.rte_m,
