@@ -175,6 +175,136 @@ pub fn run(config: &BenchConfig) -> Result<BenchReport> {
     })
 }
 
+/// One (scene, channels) case of [`scaling`]: medians in milliseconds at 1 thread and at
+/// `threads`, the two timed in alternation.
+#[derive(Debug, Clone, Serialize)]
+pub struct ScalingCase {
+    /// Scene name.
+    pub scene: String,
+    /// Number of voxels.
+    pub voxels: usize,
+    /// `c_in = c_out`.
+    pub channels: usize,
+    /// Forward pass, 1 thread.
+    pub fwd_ms_1: f64,
+    /// Forward pass, `threads` threads.
+    pub fwd_ms_n: f64,
+    /// Forward + backward, 1 thread.
+    pub fwd_bwd_ms_1: f64,
+    /// Forward + backward, `threads` threads.
+    pub fwd_bwd_ms_n: f64,
+    /// `fwd_ms_1 / fwd_ms_n`.
+    pub fwd_speedup: f64,
+    /// `fwd_bwd_ms_1 / fwd_bwd_ms_n`.
+    pub fwd_bwd_speedup: f64,
+}
+
+/// The whole [`scaling`] run.
+#[derive(Debug, Clone, Serialize)]
+pub struct ScalingReport {
+    /// Engine name.
+    pub engine: String,
+    /// The multi-thread pool's size.
+    pub threads: usize,
+    /// The 2048³ GEMM ceiling on 1 thread and on `threads`, timed in alternation too.
+    pub dense_gemm_gflops: [f64; 2],
+    /// One entry per (scene, channels).
+    pub cases: Vec<ScalingCase>,
+}
+
+/// Medians of `f` on each of two pools, the pools taking turns every repetition, so that a
+/// machine whose speed drifts over minutes (a shared host) slows both sides alike.
+fn alternating_ms(
+    repeats: usize,
+    pools: &[rayon::ThreadPool; 2],
+    f: &(dyn Fn() -> Result<()> + Sync),
+) -> Result<[f64; 2]> {
+    for pool in pools {
+        pool.install(f)?; // warm-up: page faults, gemm's packing buffers
+    }
+    let mut times = [Vec::new(), Vec::new()];
+    for _ in 0..repeats.max(1) {
+        for (pool, t) in pools.iter().zip(&mut times) {
+            let start = Instant::now();
+            pool.install(f)?;
+            t.push(start.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    Ok(times.map(|mut t| {
+        t.sort_by(f64::total_cmp);
+        t[t.len() / 2]
+    }))
+}
+
+/// The 2-against-1-thread comparison of [`run`]'s forward and forward + backward cases, both
+/// thread counts in one process and timed in alternation (`config.threads` is the larger
+/// pool). Separate processes minutes apart saw the shared machine at different speeds, which
+/// moved the ratio by ±10 %.
+///
+/// candle's element-wise pool (autograd's glue) is one per process: run this with
+/// `CANDLE_NUM_THREADS=1`, so the multi-thread side gets no help there and its speed-up is a
+/// lower bound (`cargo xtask bench sparse-conv --scaling` does).
+///
+/// # Errors
+/// As [`run`].
+pub fn scaling(config: &BenchConfig) -> Result<ScalingReport> {
+    let pool = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| Error::Unsupported { op: "bench::scaling", detail: e.to_string() })
+    };
+    let threads = config.threads.max(1);
+    let pools = [pool(1)?, pool(threads)?];
+    let (side, repeats) = (2048, config.repeats.min(3));
+    let (lhs, rhs) = (vec![0.5f32; side * side], vec![0.25f32; side * side]);
+    let dst = std::sync::Mutex::new(vec![0.0f32; side * side]);
+    let gemm_ms = alternating_ms(repeats, &pools, &|| {
+        let t = rayon::current_num_threads();
+        let mut dst = dst.lock().map_err(|_| Error::Unsupported {
+            op: "bench::scaling",
+            detail: "a poisoned GEMM buffer".into(),
+        })?;
+        dense_matmul_f32(side, side, side, &mut dst, &lhs, &rhs, t);
+        Ok(())
+    })?;
+    let dense_gemm_gflops = gemm_ms.map(|ms| 2.0 * (side * side * side) as f64 / (ms * 1e6));
+    let mut cases = vec![];
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    for (scene, voxels) in &config.scenes {
+        let (set, _) = CoordSet::from_coords(voxels)?;
+        let map = Arc::new(KernelMap::build(&set, &set, 3, 1)?);
+        let n = set.len();
+        for &c in &config.channels {
+            let x_data: Vec<f32> = (0..n * c).map(|_| rng.random::<f32>() - 0.5).collect();
+            let w_data: Vec<f32> = (0..27 * c * c).map(|_| rng.random::<f32>() - 0.5).collect();
+            let (xv, wv) = (
+                Var::from_tensor(&Tensor::from_vec(x_data, (n, c), &Device::Cpu)?)?,
+                Var::from_tensor(&Tensor::from_vec(w_data, (27, c, c), &Device::Cpu)?)?,
+            );
+            let forward =
+                || sparse_conv(xv.as_tensor(), wv.as_tensor(), &map, ConvDirection::Forward);
+            let fwd = alternating_ms(config.repeats, &pools, &|| forward().map(drop))?;
+            let fwd_bwd = alternating_ms(config.repeats, &pools, &|| {
+                forward()?.sum_all()?.backward()?;
+                Ok(())
+            })?;
+            cases.push(ScalingCase {
+                scene: scene.clone(),
+                voxels: n,
+                channels: c,
+                fwd_ms_1: fwd[0],
+                fwd_ms_n: fwd[1],
+                fwd_bwd_ms_1: fwd_bwd[0],
+                fwd_bwd_ms_n: fwd_bwd[1],
+                fwd_speedup: fwd[0] / fwd[1],
+                fwd_bwd_speedup: fwd_bwd[0] / fwd_bwd[1],
+            });
+        }
+    }
+    Ok(ScalingReport { engine: "msreg-sparse-conv".into(), threads, dense_gemm_gflops, cases })
+}
+
 /// A synthetic indoor scene voxelised at `voxel_size_m`: the floor and two walls of a
 /// 3.4 m × 2.6 m × 2.3 m room and a few boxes, every surface one voxel thick with a random
 /// second layer (sensor noise) on a fraction `noise_layer` of its cells. Deterministic in

@@ -55,6 +55,10 @@ struct SparseConvArgs {
     /// Print only the JSON object (the default output is the same object, pretty-printed).
     #[arg(long)]
     json: bool,
+    /// Instead: time every case at 1 thread and at --threads in turn, in one process, with
+    /// candle's element-wise pool at 1 thread for both (the speed-up is a lower bound).
+    #[arg(long, conflicts_with = "peers")]
+    scaling: bool,
 }
 
 #[derive(Debug, Args)]
@@ -292,13 +296,14 @@ fn fpfh_agreement(
 
 fn sparse_conv(args: &SparseConvArgs) -> anyhow::Result<ExitCode> {
     use msreg_sparse_conv::bench::{
-        BenchConfig, run, synthetic_indoor_scene, voxelize_points, voxels_to_text,
+        BenchConfig, run, scaling, synthetic_indoor_scene, voxelize_points, voxels_to_text,
     };
     anyhow::ensure!(
         args.threads > 0 && args.repeats > 0,
         "--threads and --repeats must be positive"
     );
-    let threads = args.threads.to_string();
+    let candle_threads = if args.scaling { 1 } else { args.threads };
+    let threads = candle_threads.to_string();
     if std::env::var("CANDLE_NUM_THREADS").ok().as_deref() != Some(threads.as_str()) {
         // candle sizes its own element-wise pool (autograd's gradient accumulation, the
         // loss) once, from CANDLE_NUM_THREADS or else from the core count, so without this a
@@ -322,13 +327,17 @@ fn sparse_conv(args: &SparseConvArgs) -> anyhow::Result<ExitCode> {
     } else {
         tracing::warn!(path = %fragment.display(), "not found: running the synthetic scene only");
     }
-    let ours = run(&BenchConfig {
+    let config = BenchConfig {
         threads: args.threads,
         channels: args.channels.clone(),
         repeats: args.repeats,
         scenes: scenes.clone(),
-    })?;
-    let mut report = serde_json::to_value(&ours)?;
+    };
+    let mut report = if args.scaling {
+        serde_json::to_value(scaling(&config)?)?
+    } else {
+        serde_json::to_value(run(&config)?)?
+    };
     if args.peers {
         let dir = root.join("target/bench_sparse_conv");
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -373,7 +382,7 @@ fn sparse_conv(args: &SparseConvArgs) -> anyhow::Result<ExitCode> {
         }
     }
     if let Some(map) = report.as_object_mut() {
-        map.insert("candle_threads".into(), args.threads.into());
+        map.insert("candle_threads".into(), candle_threads.into());
         map.insert("uptime".into(), uptime().into());
     }
     if args.json {

@@ -3,7 +3,10 @@
 //! `MSREG_TIMING=1 cargo test --release -p msreg-sparse-conv --test it timing -- --nocapture --test-threads=1`.
 //! Without the variables only tiny smoke runs check the reports' shape.
 
-use msreg_sparse_conv::bench::{BenchConfig, run, synthetic_indoor_scene, voxelize_points};
+use msreg_sparse_conv::CoordSet;
+use msreg_sparse_conv::bench::{
+    BenchConfig, run, scaling, synthetic_indoor_scene, voxelize_points,
+};
 
 /// The xyz of a binary little-endian PLY whose vertices are exactly `float x, y, z` (the
 /// 3DMatch fragments); `None` if the file is absent or has another layout.
@@ -71,6 +74,30 @@ fn timing_sparse_conv_cases() {
         if timed {
             println!("{}", serde_json::to_string(&report).unwrap());
         }
+    }
+}
+
+/// The interleaved 1-against-2-thread report on a tiny scene: one case per channel count,
+/// positive times, speed-ups that are the ratios of the reported medians.
+#[test]
+fn scaling_report_on_a_tiny_scene() {
+    let config = BenchConfig {
+        threads: 2,
+        channels: vec![8, 16],
+        repeats: 1,
+        scenes: vec![("tiny".into(), synthetic_indoor_scene(0.2, 0.25, 1))],
+    };
+    let report = scaling(&config).unwrap();
+    assert_eq!(report.threads, 2);
+    assert!(report.dense_gemm_gflops.iter().all(|g| *g > 0.0));
+    assert_eq!(report.cases.iter().map(|c| c.channels).collect::<Vec<_>>(), [8, 16]);
+    for c in &report.cases {
+        assert_eq!(c.voxels, CoordSet::from_coords(&config.scenes[0].1).unwrap().0.len());
+        assert!(
+            c.fwd_ms_1 > 0.0 && c.fwd_ms_n > 0.0 && c.fwd_bwd_ms_1 > 0.0 && c.fwd_bwd_ms_n > 0.0
+        );
+        assert!((c.fwd_speedup - c.fwd_ms_1 / c.fwd_ms_n).abs() < 1e-12);
+        assert!((c.fwd_bwd_speedup - c.fwd_bwd_ms_1 / c.fwd_bwd_ms_n).abs() < 1e-12);
     }
 }
 
