@@ -381,7 +381,12 @@ fn sparse_conv(args: &SparseConvArgs) -> anyhow::Result<ExitCode> {
             map.insert("speedup_vs_peers".into(), ratios);
         }
     }
+    let warnings = speed_change_warnings(&report);
+    for w in &warnings {
+        tracing::warn!("the machine changed speed during the run: {w}");
+    }
     if let Some(map) = report.as_object_mut() {
+        map.insert("speed_change_warnings".into(), warnings.into());
         map.insert("candle_threads".into(), candle_threads.into());
         map.insert("uptime".into(), uptime().into());
     }
@@ -423,9 +428,80 @@ fn peer_ratios(
     serde_json::Value::Object(out)
 }
 
+/// Signs in a `bench sparse-conv` report that the shared machine changed speed during the run,
+/// so its ratios are not to be trusted: a peer process whose dense-GEMM ceiling differs from
+/// ours by more than 15 %; a forward + backward more than 10 % faster than the sum of its three
+/// kernels timed alone (the parts cannot exceed the whole) or more than 15 % slower (candle's
+/// glue around them was 3–8 % in steady runs); with `--scaling`, an N-thread ceiling below
+/// 0.9 · N times the 1-thread one (a core that was not the machine's own).
+fn speed_change_warnings(report: &serde_json::Value) -> Vec<String> {
+    let mut warnings = Vec::new();
+    let ours = report["dense_gemm_gflops"].as_f64();
+    for (peer, value) in report["peers"].as_object().into_iter().flatten() {
+        if let (Some(o), Some(p)) = (ours, value["dense_gemm_gflops"].as_f64())
+            && (p / o - 1.0).abs() > 0.15
+        {
+            warnings.push(format!(
+                "{peer}'s dense ceiling {p:.1} GFLOP/s differs from ours ({o:.1}) by more than 15 %"
+            ));
+        }
+    }
+    for case in report["cases"].as_array().into_iter().flatten() {
+        let ms = |k: &str| case[k].as_f64();
+        if let (Some(whole), Some(f), Some(d), Some(w)) =
+            (ms("fwd_bwd_ms"), ms("fwd_ms"), ms("bwd_data_ms"), ms("bwd_weight_ms"))
+            && (f + d + w > 1.1 * whole || whole > 1.15 * (f + d + w))
+        {
+            warnings.push(format!(
+                "{}/{}: forward + backward {whole:.1} ms, its kernels alone {:.1} ms",
+                case["scene"].as_str().unwrap_or("?"),
+                case["cin"],
+                f + d + w
+            ));
+        }
+    }
+    if let (Some(ceilings), Some(threads)) =
+        (report["dense_gemm_gflops"].as_array(), report["threads"].as_f64())
+        && let [Some(one), Some(n)] = [ceilings[0].as_f64(), ceilings[1].as_f64()]
+        && n < 0.9 * threads * one
+    {
+        warnings.push(format!(
+            "the {threads}-thread dense ceiling {n:.1} GFLOP/s is under 0.9 × {threads} × the 1-thread {one:.1}"
+        ));
+    }
+    warnings
+}
+
 fn uptime() -> String {
     Command::new("uptime")
         .output()
         .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
         .unwrap_or_default()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn speed_change_warnings_flag_each_sign_and_pass_a_steady_run() {
+        let case = |fwd_bwd: f64| {
+            json!({"scene": "s", "cin": 64, "fwd_ms": 10.0, "bwd_data_ms": 10.0,
+                   "bwd_weight_ms": 10.0, "fwd_bwd_ms": fwd_bwd})
+        };
+        let steady = json!({"dense_gemm_gflops": 35.0, "cases": [case(32.0)],
+                            "peers": {"spconv_subm": {"dense_gemm_gflops": 33.0}}});
+        assert!(speed_change_warnings(&steady).is_empty());
+
+        let drifting = json!({"dense_gemm_gflops": 35.0, "cases": [case(25.0), case(36.0)],
+                              "peers": {"spconv_subm": {"dense_gemm_gflops": 20.0}}});
+        let w = speed_change_warnings(&drifting);
+        assert_eq!(w.len(), 3, "{w:?}");
+        assert!(w[0].contains("spconv_subm") && w[1].contains("25.0 ms"), "{w:?}");
+        assert!(w[2].contains("36.0 ms"), "{w:?}");
+
+        let scaling = |n: f64| json!({"threads": 2, "dense_gemm_gflops": [35.0, n], "cases": []});
+        assert!(speed_change_warnings(&scaling(66.0)).is_empty());
+        assert_eq!(speed_change_warnings(&scaling(52.0)).len(), 1);
+    }
 }
