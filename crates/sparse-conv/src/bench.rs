@@ -78,6 +78,11 @@ pub struct BenchReport {
     pub cases: Vec<BenchCase>,
 }
 
+fn median(mut times: Vec<f64>) -> f64 {
+    times.sort_by(f64::total_cmp);
+    times[times.len() / 2]
+}
+
 fn median_ms(repeats: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
     f()?; // warm-up: page faults, gemm's packing buffers
     let mut times = Vec::with_capacity(repeats.max(1));
@@ -86,8 +91,12 @@ fn median_ms(repeats: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
         f()?;
         times.push(t.elapsed().as_secs_f64() * 1e3);
     }
-    times.sort_by(f64::total_cmp);
-    Ok(times[times.len() / 2])
+    Ok(median(times))
+}
+
+/// GFLOP/s of an `m × n × k` GEMM that took `ms`.
+fn gemm_gflops_at(m: usize, n: usize, k: usize, ms: f64) -> f64 {
+    2.0 * (m * n * k) as f64 / (ms * 1e6)
 }
 
 fn gemm_gflops(m: usize, n: usize, k: usize, threads: usize, repeats: usize) -> Result<f64> {
@@ -98,7 +107,25 @@ fn gemm_gflops(m: usize, n: usize, k: usize, threads: usize, repeats: usize) -> 
         dense_matmul_f32(m, n, k, &mut dst, &lhs, &rhs, threads);
         Ok(())
     })?;
-    Ok(2.0 * (m * n * k) as f64 / (ms * 1e6))
+    Ok(gemm_gflops_at(m, n, k, ms))
+}
+
+/// A rayon pool of `threads` for the benchmark entry point `op`.
+fn pool(threads: usize, op: &'static str) -> Result<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .build()
+        .map_err(|e| Error::Unsupported { op, detail: e.to_string() })
+}
+
+/// Random features (`n × c`) and 3×3×3 weights (`27 × c × c`) in [-0.5, 0.5).
+fn random_inputs(rng: &mut ChaCha8Rng, n: usize, c: usize) -> Result<(Tensor, Tensor)> {
+    let x_data: Vec<f32> = (0..n * c).map(|_| rng.random::<f32>() - 0.5).collect();
+    let w_data: Vec<f32> = (0..27 * c * c).map(|_| rng.random::<f32>() - 0.5).collect();
+    Ok((
+        Tensor::from_vec(x_data, (n, c), &Device::Cpu)?,
+        Tensor::from_vec(w_data, (27, c, c), &Device::Cpu)?,
+    ))
 }
 
 /// Runs every case of `config` on a rayon pool of `config.threads`.
@@ -111,11 +138,7 @@ fn gemm_gflops(m: usize, n: usize, k: usize, threads: usize, repeats: usize) -> 
 /// # Errors
 /// [`Error::Unsupported`] if the pool cannot be built; coordinate errors for invalid scenes.
 pub fn run(config: &BenchConfig) -> Result<BenchReport> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(config.threads.max(1))
-        .build()
-        .map_err(|e| Error::Unsupported { op: "bench::run", detail: e.to_string() })?;
-    pool.install(|| {
+    pool(config.threads, "bench::run")?.install(|| {
         let threads = config.threads.max(1);
         let dense = gemm_gflops(2048, 2048, 2048, threads, config.repeats.min(3))?;
         let mut cases = vec![];
@@ -127,10 +150,7 @@ pub fn run(config: &BenchConfig) -> Result<BenchReport> {
             let map = Arc::new(KernelMap::build(&set, &set, 3, 1)?);
             let n = set.len();
             for &c in &config.channels {
-                let x_data: Vec<f32> = (0..n * c).map(|_| rng.random::<f32>() - 0.5).collect();
-                let w_data: Vec<f32> = (0..27 * c * c).map(|_| rng.random::<f32>() - 0.5).collect();
-                let x = Tensor::from_vec(x_data, (n, c), &Device::Cpu)?;
-                let w = Tensor::from_vec(w_data, (27, c, c), &Device::Cpu)?;
+                let (x, w) = random_inputs(&mut rng, n, c)?;
                 let fwd_ms = median_ms(config.repeats, || {
                     sparse_conv(&x, &w, &map, ConvDirection::Forward).map(drop)
                 })?;
@@ -217,23 +237,20 @@ pub struct ScalingReport {
 fn alternating_ms(
     repeats: usize,
     pools: &[rayon::ThreadPool; 2],
-    f: &(dyn Fn() -> Result<()> + Sync),
+    f: &mut (dyn FnMut() -> Result<()> + Send),
 ) -> Result<[f64; 2]> {
     for pool in pools {
-        pool.install(f)?; // warm-up: page faults, gemm's packing buffers
+        pool.install(&mut *f)?; // warm-up: page faults, gemm's packing buffers
     }
     let mut times = [Vec::new(), Vec::new()];
     for _ in 0..repeats.max(1) {
         for (pool, t) in pools.iter().zip(&mut times) {
             let start = Instant::now();
-            pool.install(f)?;
+            pool.install(&mut *f)?;
             t.push(start.elapsed().as_secs_f64() * 1e3);
         }
     }
-    Ok(times.map(|mut t| {
-        t.sort_by(f64::total_cmp);
-        t[t.len() / 2]
-    }))
+    Ok(times.map(median))
 }
 
 /// The 2-against-1-thread comparison of [`run`]'s forward and forward + backward cases, both
@@ -248,27 +265,17 @@ fn alternating_ms(
 /// # Errors
 /// As [`run`].
 pub fn scaling(config: &BenchConfig) -> Result<ScalingReport> {
-    let pool = |threads: usize| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .map_err(|e| Error::Unsupported { op: "bench::scaling", detail: e.to_string() })
-    };
     let threads = config.threads.max(1);
-    let pools = [pool(1)?, pool(threads)?];
-    let (side, repeats) = (2048, config.repeats.min(3));
+    let pools = [pool(1, "bench::scaling")?, pool(threads, "bench::scaling")?];
+    let side = 2048;
     let (lhs, rhs) = (vec![0.5f32; side * side], vec![0.25f32; side * side]);
-    let dst = std::sync::Mutex::new(vec![0.0f32; side * side]);
-    let gemm_ms = alternating_ms(repeats, &pools, &|| {
+    let mut dst = vec![0.0f32; side * side];
+    let gemm_ms = alternating_ms(config.repeats.min(3), &pools, &mut || {
         let t = rayon::current_num_threads();
-        let mut dst = dst.lock().map_err(|_| Error::Unsupported {
-            op: "bench::scaling",
-            detail: "a poisoned GEMM buffer".into(),
-        })?;
         dense_matmul_f32(side, side, side, &mut dst, &lhs, &rhs, t);
         Ok(())
     })?;
-    let dense_gemm_gflops = gemm_ms.map(|ms| 2.0 * (side * side * side) as f64 / (ms * 1e6));
+    let dense_gemm_gflops = gemm_ms.map(|ms| gemm_gflops_at(side, side, side, ms));
     let mut cases = vec![];
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     for (scene, voxels) in &config.scenes {
@@ -276,16 +283,12 @@ pub fn scaling(config: &BenchConfig) -> Result<ScalingReport> {
         let map = Arc::new(KernelMap::build(&set, &set, 3, 1)?);
         let n = set.len();
         for &c in &config.channels {
-            let x_data: Vec<f32> = (0..n * c).map(|_| rng.random::<f32>() - 0.5).collect();
-            let w_data: Vec<f32> = (0..27 * c * c).map(|_| rng.random::<f32>() - 0.5).collect();
-            let (xv, wv) = (
-                Var::from_tensor(&Tensor::from_vec(x_data, (n, c), &Device::Cpu)?)?,
-                Var::from_tensor(&Tensor::from_vec(w_data, (27, c, c), &Device::Cpu)?)?,
-            );
+            let (x, w) = random_inputs(&mut rng, n, c)?;
+            let (xv, wv) = (Var::from_tensor(&x)?, Var::from_tensor(&w)?);
             let forward =
                 || sparse_conv(xv.as_tensor(), wv.as_tensor(), &map, ConvDirection::Forward);
-            let fwd = alternating_ms(config.repeats, &pools, &|| forward().map(drop))?;
-            let fwd_bwd = alternating_ms(config.repeats, &pools, &|| {
+            let fwd = alternating_ms(config.repeats, &pools, &mut || forward().map(drop))?;
+            let fwd_bwd = alternating_ms(config.repeats, &pools, &mut || {
                 forward()?.sum_all()?.backward()?;
                 Ok(())
             })?;

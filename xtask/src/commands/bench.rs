@@ -303,15 +303,15 @@ fn sparse_conv(args: &SparseConvArgs) -> anyhow::Result<ExitCode> {
         "--threads and --repeats must be positive"
     );
     let candle_threads = if args.scaling { 1 } else { args.threads };
-    let threads = candle_threads.to_string();
-    if std::env::var("CANDLE_NUM_THREADS").ok().as_deref() != Some(threads.as_str()) {
+    let pinned = candle_threads.to_string();
+    if std::env::var("CANDLE_NUM_THREADS").ok().as_deref() != Some(pinned.as_str()) {
         // candle sizes its own element-wise pool (autograd's gradient accumulation, the
         // loss) once, from CANDLE_NUM_THREADS or else from the core count, so without this a
         // `--threads 1` run timed that glue on every core. Run again with both pools pinned.
         let status = Command::new(std::env::current_exe()?)
             .args(std::env::args_os().skip(1))
-            .env("CANDLE_NUM_THREADS", &threads)
-            .env("RAYON_NUM_THREADS", &threads)
+            .env("CANDLE_NUM_THREADS", &pinned)
+            .env("RAYON_NUM_THREADS", &pinned)
             .status()
             .context("re-running the benchmark with CANDLE_NUM_THREADS set")?;
         return Ok(if status.success() { ExitCode::SUCCESS } else { ExitCode::FAILURE });
