@@ -411,6 +411,23 @@ fn train_writes_a_self_describing_model_and_resumes() {
         stderr.contains("absent-pairs.toml"),
         "the missing pairs configuration is named: {stderr}"
     );
+    // Fine-tuning on other grids (`--grids-m`, also `udge`'s): the new file keeps them; a
+    // count that does not match the heads is refused, and so are grids without a parent.
+    let parent = dir.join("parent.safetensors");
+    std::fs::copy(&out, &parent).unwrap();
+    let init = ["--init", parent.to_str().unwrap(), "--steps", "1", "--grids-m"];
+    let o = train(&[&init[..], &["0.03", "0.06"]].concat());
+    assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+    let info =
+        xtask(&["model-info".as_ref(), "--model".as_ref(), out.as_os_str(), "--json".as_ref()]);
+    let report: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    assert_eq!(report["grid_sizes_m"], serde_json::json!([0.03, 0.06]), "{report}");
+    let o = train(&[&init[..], &["0.03"]].concat());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("1 grids given for a 2-head model"), "{stderr}");
+    let o = train(&["--config", config.to_str().unwrap(), "--steps", "1", "--grids-m", "0.03"]);
+    assert_eq!(o.status.code(), Some(2), "--grids-m needs --init");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -11,10 +11,25 @@ use crate::kernel_map::{KernelMap, OffsetPairs};
 use crate::matmul::{MatRef, Scalar, matmul};
 use crate::simd::{gather_rows, scatter_add_rows};
 
-/// Destination rows per rayon task. Large enough that each per-offset GEMM has a few
-/// hundred rows, small enough to balance 2 threads on ~20k voxels and keep a block's output
-/// (rows × 128 channels) in L2.
-const ROWS_PER_BLOCK: usize = 256;
+/// Bounds of [`rows_per_block`]: below 256 rows the per-offset GEMMs get too short to run
+/// at speed; above 1024 a block's output (rows × 128 channels, 512 KiB) outgrows L2.
+const MIN_ROWS_PER_BLOCK: usize = 256;
+const MAX_ROWS_PER_BLOCK: usize = 1024;
+
+/// Blocks a destination is cut into at least (while blocks stay at or above
+/// [`MIN_ROWS_PER_BLOCK`]): 16 per thread at 2 threads, so that the last blocks leave no
+/// thread idle for long.
+const MIN_BLOCKS: usize = 32;
+
+/// Destination rows per rayon task of the forward and data-gradient kernels: as many as
+/// possible, for longer per-offset GEMMs (1024 rows instead of 256 made the 128-channel
+/// forward + backward 3–5 % faster on the 19k- and 54k-voxel benchmark scenes), but no fewer
+/// than [`MIN_BLOCKS`] blocks (19 blocks of 1024 rows on the 19k fragment cut its 2-thread
+/// speed-up at 64 channels from 1.97 to 1.66). A function of the destination's size only,
+/// never of the thread count, so that results do not depend on the thread count.
+fn rows_per_block(n_dst: usize) -> usize {
+    (n_dst / MIN_BLOCKS).clamp(MIN_ROWS_PER_BLOCK, MAX_ROWS_PER_BLOCK)
+}
 
 /// Destination rows per block of the weight gradient: about 450 pairs per offset on surface
 /// data, enough for an efficient `c_in × c_out` GEMM over them, and blocks small enough
@@ -127,12 +142,13 @@ pub(crate) fn gather_gemm_scatter<T: Scalar>(
         return dst;
     }
     let w_len = c_src * c_dst;
-    let bounds = block_bounds(map, transposed, ROWS_PER_BLOCK, n_dst.div_ceil(ROWS_PER_BLOCK));
-    dst.par_chunks_mut(ROWS_PER_BLOCK * c_dst).enumerate().for_each_init(
+    let block_rows = rows_per_block(n_dst);
+    let bounds = block_bounds(map, transposed, block_rows, n_dst.div_ceil(block_rows));
+    dst.par_chunks_mut(block_rows * c_dst).enumerate().for_each_init(
         // The product buffer never needs more than one block of rows: no per-offset resize.
-        || (Vec::new(), vec![T::ZERO; ROWS_PER_BLOCK * c_dst]),
+        || (Vec::new(), vec![T::ZERO; block_rows * c_dst]),
         |(gather_buf, product_buf), (block, dst_block)| {
-            let row0 = block * ROWS_PER_BLOCK;
+            let row0 = block * block_rows;
             for (k, pairs) in map.pairs().iter().enumerate() {
                 let (gather, scatter) = roles(pairs, transposed);
                 let (lo, hi) = (bounds[k][block], bounds[k][block + 1]);
@@ -247,6 +263,20 @@ pub(crate) fn weight_grad<T: Scalar>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn blocks_are_long_but_numerous_enough_for_two_threads() {
+        // The benchmark's two scenes: the fragment is cut finer than 1024 rows, the large
+        // scene gets the longest blocks.
+        assert_eq!(rows_per_block(18_977), 593);
+        assert_eq!(rows_per_block(53_794), MAX_ROWS_PER_BLOCK);
+        for n in [0, 1, 255, 2_000, 8_191, 8_192, 20_000, 32_768, 100_000, 1 << 22] {
+            let rows = rows_per_block(n);
+            assert!((MIN_ROWS_PER_BLOCK..=MAX_ROWS_PER_BLOCK).contains(&rows), "{n}: {rows}");
+            // Fewer than MIN_BLOCKS blocks only where the blocks are already the shortest.
+            assert!(n.div_ceil(rows) >= MIN_BLOCKS || rows == MIN_ROWS_PER_BLOCK, "{n}: {rows}");
+        }
+    }
 
     #[test]
     fn lanes_cover_the_blocks_in_order_with_balanced_pairs() {

@@ -113,6 +113,7 @@ pub(crate) fn run(args: &PretrainArgs) -> anyhow::Result<ExitCode> {
     train::run(&TrainArgs {
         config: (!args.resume).then(|| c.model.clone()),
         init: None,
+        grids_m: Vec::new(),
         resume: args.resume,
         scans: Vec::new(),
         preset: PresetArg::Modelnet,

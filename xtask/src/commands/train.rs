@@ -27,6 +27,11 @@ pub(crate) struct TrainArgs {
     /// Start from this model file (fine-tuning, e.g. UDGE transfer).
     #[arg(long, conflicts_with = "resume")]
     pub(crate) init: Option<PathBuf>,
+    /// With `--init`: the network's grids in the training data's units (finest first),
+    /// replacing the model file's, e.g. a finer grid for scans denser than the data it was
+    /// trained on; one grid per head.
+    #[arg(long = "grids-m", num_args = 1..)]
+    pub(crate) grids_m: Vec<f64>,
     /// Continue the run saved in `--checkpoint`.
     #[arg(long)]
     pub(crate) resume: bool,
@@ -138,6 +143,10 @@ fn train_on<S: PairSource>(
 ) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(args.batch > 0 && args.steps > 0, "--batch and --steps must be positive");
     anyhow::ensure!(
+        args.grids_m.is_empty() || args.init.is_some(),
+        "--grids-m replaces the grids of the --init model: give --init MODEL with it"
+    );
+    anyhow::ensure!(
         source.len() > args.val_pairs,
         "{} examples cannot spare {} validation pairs",
         source.len(),
@@ -173,7 +182,10 @@ fn train_on<S: PairSource>(
             t.set_total_steps(args.steps);
             t
         }
-        (_, Some(init), false) => Trainer::from_model_file(init, None, config)?,
+        (_, Some(init), false) => {
+            let grids = (!args.grids_m.is_empty()).then(|| args.grids_m.clone());
+            Trainer::from_model_file(init, grids, config)?
+        }
         (Some(path), None, false) => Trainer::new(&ModelConfig::from_toml_file(path)?, config)?,
         (None, None, false) => anyhow::bail!("give --config FILE, --init MODEL or --resume"),
     };

@@ -37,6 +37,11 @@ pub(crate) struct UdgeArgs {
     /// decides how scans are rescaled (objects to the unit sphere with `modelnet`).
     #[arg(long)]
     pairs_config: Option<PathBuf>,
+    /// The network's grids in the scans' units after the preset's rescaling (finest first),
+    /// replacing the model file's: e.g. a finer grid for scans denser than the pre-training
+    /// data (the transferred file keeps them).
+    #[arg(long = "grids-m", num_args = 1.., conflicts_with = "resume")]
+    grids_m: Vec<f64>,
     /// The transferred model file.
     #[arg(long)]
     out: PathBuf,
@@ -85,6 +90,7 @@ pub(crate) fn run(args: &UdgeArgs) -> anyhow::Result<ExitCode> {
     train::run(&TrainArgs {
         config: None,
         init: (!args.resume).then(|| args.model.clone()),
+        grids_m: args.grids_m.clone(),
         resume: args.resume,
         scans,
         preset: args.preset,
