@@ -217,6 +217,10 @@ pub struct ScalingCase {
     pub fwd_speedup: f64,
     /// `fwd_bwd_ms_1 / fwd_bwd_ms_n`.
     pub fwd_bwd_speedup: f64,
+    /// The 2048³ GEMM ceiling on 1 thread and on `threads`, timed right after this case: a
+    /// core taken by something else during the case shows here, where the run's first
+    /// ceiling would miss it.
+    pub dense_gemm_gflops: [f64; 2],
 }
 
 /// The whole [`scaling`] run.
@@ -270,12 +274,15 @@ pub fn scaling(config: &BenchConfig) -> Result<ScalingReport> {
     let side = 2048;
     let (lhs, rhs) = (vec![0.5f32; side * side], vec![0.25f32; side * side]);
     let mut dst = vec![0.0f32; side * side];
-    let gemm_ms = alternating_ms(config.repeats.min(3), &pools, &mut || {
-        let t = rayon::current_num_threads();
-        dense_matmul_f32(side, side, side, &mut dst, &lhs, &rhs, t);
-        Ok(())
-    })?;
-    let dense_gemm_gflops = gemm_ms.map(|ms| gemm_gflops_at(side, side, side, ms));
+    let mut ceilings = || -> Result<[f64; 2]> {
+        let gemm_ms = alternating_ms(config.repeats.min(3), &pools, &mut || {
+            let t = rayon::current_num_threads();
+            dense_matmul_f32(side, side, side, &mut dst, &lhs, &rhs, t);
+            Ok(())
+        })?;
+        Ok(gemm_ms.map(|ms| gemm_gflops_at(side, side, side, ms)))
+    };
+    let dense_gemm_gflops = ceilings()?;
     let mut cases = vec![];
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     for (scene, voxels) in &config.scenes {
@@ -302,6 +309,7 @@ pub fn scaling(config: &BenchConfig) -> Result<ScalingReport> {
                 fwd_bwd_ms_n: fwd_bwd[1],
                 fwd_speedup: fwd[0] / fwd[1],
                 fwd_bwd_speedup: fwd_bwd[0] / fwd_bwd[1],
+                dense_gemm_gflops: ceilings()?,
             });
         }
     }

@@ -433,7 +433,8 @@ fn peer_ratios(
 /// ours by more than 15 %; a forward + backward more than 10 % faster than the sum of its three
 /// kernels timed alone (the parts cannot exceed the whole) or more than 15 % slower (candle's
 /// glue around them was 3–8 % in steady runs); with `--scaling`, an N-thread ceiling below
-/// 0.9 · N times the 1-thread one (a core that was not the machine's own).
+/// 0.9 · N times the 1-thread one, at the start or after any case (a core that was not the
+/// machine's own).
 fn speed_change_warnings(report: &serde_json::Value) -> Vec<String> {
     let mut warnings = Vec::new();
     let ours = report["dense_gemm_gflops"].as_f64();
@@ -460,14 +461,23 @@ fn speed_change_warnings(report: &serde_json::Value) -> Vec<String> {
             ));
         }
     }
-    if let (Some(ceilings), Some(threads)) =
-        (report["dense_gemm_gflops"].as_array(), report["threads"].as_f64())
-        && let [Some(one), Some(n)] = [ceilings[0].as_f64(), ceilings[1].as_f64()]
-        && n < 0.9 * threads * one
-    {
-        warnings.push(format!(
-            "the {threads}-thread dense ceiling {n:.1} GFLOP/s is under 0.9 × {threads} × the 1-thread {one:.1}"
-        ));
+    // A scaling run's ceilings: the run's first, then the one timed after each case.
+    let threads = report["threads"].as_f64().unwrap_or(1.0);
+    let first = std::iter::once(("at the start".to_owned(), &report["dense_gemm_gflops"]));
+    let after_each = report["cases"].as_array().into_iter().flatten().map(|case| {
+        let name = format!("after {}/{}", case["scene"].as_str().unwrap_or("?"), case["channels"]);
+        (name, &case["dense_gemm_gflops"])
+    });
+    for (when, ceilings) in first.chain(after_each) {
+        if let Some([one, n]) = ceilings.as_array().map(|c| [c[0].as_f64(), c[1].as_f64()])
+            && let (Some(one), Some(n)) = (one, n)
+            && n < 0.9 * threads * one
+        {
+            warnings.push(format!(
+                "{when}: the {threads}-thread dense ceiling {n:.1} GFLOP/s is under 0.9 × \
+                 {threads} × the 1-thread {one:.1}"
+            ));
+        }
     }
     warnings
 }
@@ -500,8 +510,15 @@ mod tests {
         assert!(w[0].contains("spconv_subm") && w[1].contains("25.0 ms"), "{w:?}");
         assert!(w[2].contains("36.0 ms"), "{w:?}");
 
-        let scaling = |n: f64| json!({"threads": 2, "dense_gemm_gflops": [35.0, n], "cases": []});
-        assert!(speed_change_warnings(&scaling(66.0)).is_empty());
-        assert_eq!(speed_change_warnings(&scaling(52.0)).len(), 1);
+        let scaling = |first: f64, after: f64| {
+            json!({"threads": 2, "dense_gemm_gflops": [35.0, first],
+                   "cases": [{"scene": "s", "channels": 64, "dense_gemm_gflops": [35.0, after]}]})
+        };
+        assert!(speed_change_warnings(&scaling(66.0, 64.0)).is_empty());
+        let w = speed_change_warnings(&scaling(52.0, 66.0));
+        assert!(w.len() == 1 && w[0].starts_with("at the start"), "{w:?}");
+        // A second core lost during the run, after a good start.
+        let w = speed_change_warnings(&scaling(66.0, 45.0));
+        assert!(w.len() == 1 && w[0].starts_with("after s/64"), "{w:?}");
     }
 }

@@ -78,7 +78,7 @@ fn timing_sparse_conv_cases() {
 }
 
 /// The interleaved 1-against-2-thread report on a tiny scene: one case per channel count,
-/// positive times, speed-ups that are the ratios of the reported medians.
+/// positive times, speed-ups that are the ratios of the reported medians, a ceiling per case.
 #[test]
 fn scaling_report_on_a_tiny_scene() {
     let config = BenchConfig {
@@ -98,6 +98,7 @@ fn scaling_report_on_a_tiny_scene() {
         );
         assert!((c.fwd_speedup - c.fwd_ms_1 / c.fwd_ms_n).abs() < 1e-12);
         assert!((c.fwd_bwd_speedup - c.fwd_bwd_ms_1 / c.fwd_bwd_ms_n).abs() < 1e-12);
+        assert!(c.dense_gemm_gflops.iter().all(|g| *g > 0.0), "each case's own ceilings");
     }
 }
 
