@@ -17,11 +17,17 @@ fn every_config_file_loads() {
         .map(|p| p.file_stem().unwrap().to_string_lossy().into_owned())
         .collect();
     names.sort();
-    assert_eq!(names, ["3dmatch", "3dmatch-supervised", "eth", "modelnet", "tum", "turntable"]);
+    assert_eq!(
+        names,
+        ["3dmatch", "3dmatch-supervised", "eth", "modelnet", "tum", "turntable", "turntable-fine"]
+    );
     for name in &names {
         let path = dir.join(format!("{name}.toml"));
         if name == "turntable" {
             assert_turntable_is_modelnet_turning_about_y(UdgeConfig::load(&path).unwrap());
+        } else if name == "turntable-fine" {
+            let turntable = UdgeConfig::load(&dir.join("turntable.toml")).unwrap();
+            assert_fine_is_turntable_at_a_finer_grid(UdgeConfig::load(&path).unwrap(), turntable);
         } else if let Some(preset) = Preset::from_name(name) {
             let loaded = UdgeConfig::load(&path).unwrap();
             assert_eq!(loaded, UdgeConfig::preset(preset).unwrap(), "{name}");
@@ -52,4 +58,45 @@ fn assert_turntable_is_modelnet_turning_about_y(mut turntable: UdgeConfig) {
     *rotation = [180.0; 3];
     turntable.name = "modelnet".into();
     assert_eq!(turntable, UdgeConfig::preset(Preset::ModelNet).unwrap());
+}
+
+/// The fine turntable pairs are the turntable ones with every sampling and matching length
+/// scaled by 0.4 (the grid's ratio, 0.016 against 0.04) and 1 / 0.4² the points per cloud;
+/// crops, rotations and scaling unchanged.
+fn assert_fine_is_turntable_at_a_finer_grid(mut fine: UdgeConfig, turntable: UdgeConfig) {
+    const RATIO: f64 = 0.4;
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-6 * b.abs().max(1e-3);
+    assert_eq!(fine.name, "turntable-fine");
+    let (grid, grid0) = (fine.pre_grid.as_mut().unwrap(), turntable.pre_grid.unwrap());
+    assert!(close(f64::from(grid.voxel_m), RATIO * f64::from(grid0.voxel_m)), "{grid:?}");
+    grid.voxel_m = grid0.voxel_m;
+    let overlap0 = f64::from(turntable.pairs.max_dist_overlap_m);
+    assert!(close(f64::from(fine.pairs.max_dist_overlap_m), RATIO * overlap0));
+    fine.pairs.max_dist_overlap_m = turntable.pairs.max_dist_overlap_m;
+    assert_eq!(fine.augment.len(), turntable.augment.len());
+    for (spec, spec0) in fine.augment.iter_mut().zip(&turntable.augment) {
+        match (spec, spec0) {
+            (TransformSpec::FixedPoints { n }, TransformSpec::FixedPoints { n: n0 }) => {
+                assert_eq!(*n as f64, (*n0 as f64 / (RATIO * RATIO)).round());
+                *n = *n0;
+            }
+            (
+                TransformSpec::RandomNoise { sigma_m, clip_m },
+                TransformSpec::RandomNoise { sigma_m: s0, clip_m: c0 },
+            ) => {
+                assert!(close(*sigma_m, RATIO * s0) && close(*clip_m, RATIO * c0));
+                (*sigma_m, *clip_m) = (*s0, *c0);
+            }
+            (
+                TransformSpec::GridSampling { voxel_m, .. },
+                TransformSpec::GridSampling { voxel_m: v0, .. },
+            ) => {
+                assert!(close(f64::from(*voxel_m), RATIO * f64::from(*v0)));
+                *voxel_m = *v0;
+            }
+            _ => {}
+        }
+    }
+    fine.name = turntable.name.clone();
+    assert_eq!(fine, turntable, "nothing else differs");
 }
