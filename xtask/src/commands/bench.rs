@@ -469,8 +469,8 @@ fn speed_change_warnings(report: &serde_json::Value) -> Vec<String> {
         (name, &case["dense_gemm_gflops"])
     });
     for (when, ceilings) in first.chain(after_each) {
-        if let Some([one, n]) = ceilings.as_array().map(|c| [c[0].as_f64(), c[1].as_f64()])
-            && let (Some(one), Some(n)) = (one, n)
+        if let Some(c) = ceilings.as_array()
+            && let [Some(one), Some(n)] = [c[0].as_f64(), c[1].as_f64()]
             && n < 0.9 * threads * one
         {
             warnings.push(format!(

@@ -96,6 +96,10 @@ impl<S: PairSource> PairSource for Training<'_, S> {
 }
 
 pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(
+        args.grids_m.is_empty() || args.init.is_some(),
+        "--grids-m replaces the grids of the --init model: give --init MODEL with it"
+    );
     let udge = match &args.pairs_config {
         Some(path) => UdgeConfig::load(path)?,
         None => UdgeConfig::preset(args.preset.preset())?,
@@ -142,10 +146,6 @@ fn train_on<S: PairSource>(
     pairs: &str,
 ) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(args.batch > 0 && args.steps > 0, "--batch and --steps must be positive");
-    anyhow::ensure!(
-        args.grids_m.is_empty() || args.init.is_some(),
-        "--grids-m replaces the grids of the --init model: give --init MODEL with it"
-    );
     anyhow::ensure!(
         source.len() > args.val_pairs,
         "{} examples cannot spare {} validation pairs",
