@@ -1,6 +1,7 @@
 //! End-to-end registration of the real pairs with ground truth in ../shared/data, and of the
-//! synthetic demo pair, with the classical pipeline (FPFH + RANSAC + ICP), and the evaluation
-//! harness (`xtask::eval`) on a two-pair fixture.
+//! synthetic demo pair, with the classical pipeline (FPFH + RANSAC + ICP), the shipped object
+//! model against FPFH on the bunny, and the evaluation harness (`xtask::eval`) on a two-pair
+//! fixture.
 #![allow(
     clippy::unwrap_used,
     clippy::print_stdout,
@@ -9,5 +10,6 @@
 
 mod eval;
 mod golden;
+mod learned_bunny;
 mod real_pairs;
 mod synthetic;

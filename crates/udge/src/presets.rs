@@ -13,7 +13,7 @@ use crate::param::{Scalar, ValidRange, check};
 use crate::transforms::{
     Compose, CropCenter, CubeCrop, EllipsoidCrop, FixedPoints, FixedSphereDropout, GridMode,
     GridSampling, Identity, Lottery, PeriodicSampling, Random3AxisRotation, RandomNoise,
-    RandomScaleAnisotropic, SphereCrop, Transform,
+    RandomScaleAnisotropic, SphereCrop, Transform, VirtualView,
 };
 
 /// Most attempts a configuration may ask for: bounds the work of one pair when a scan
@@ -200,6 +200,15 @@ pub enum TransformSpec {
         /// Largest factor.
         max: f64,
     },
+    /// [`VirtualView`].
+    VirtualView {
+        /// Direction from the cloud to its original scanner, in the cloud's frame.
+        toward_sensor: [f64; 3],
+        /// Turn range of the view per axis, degrees.
+        max_turn_deg: [f64; 3],
+        /// The new view's sample spacing, metres.
+        pixel_m: Scalar,
+    },
     /// [`GridSampling`].
     GridSampling {
         /// Voxel side, metres.
@@ -251,6 +260,9 @@ impl TransformSpec {
             }
             Self::RandomScaleAnisotropic { min, max } => {
                 Box::new(RandomScaleAnisotropic::new(*min, *max)?)
+            }
+            Self::VirtualView { toward_sensor, max_turn_deg, pixel_m } => {
+                Box::new(VirtualView::new(*toward_sensor, *max_turn_deg, *pixel_m)?)
             }
             Self::GridSampling { voxel_m, mode } => Box::new(GridSampling::new(*voxel_m, *mode)?),
         })

@@ -16,6 +16,7 @@ mod periodic;
 mod resample;
 mod rotation;
 mod scale;
+mod view;
 
 use rand_chacha::ChaCha8Rng;
 
@@ -28,6 +29,7 @@ pub use periodic::PeriodicSampling;
 pub use resample::FixedPoints;
 pub use rotation::{AxisRotation, Random3AxisRotation};
 pub use scale::RandomScaleAnisotropic;
+pub use view::VirtualView;
 
 use crate::error::Result;
 use crate::tracked::TrackedCloud;

@@ -4,6 +4,7 @@
 
 use std::path::Path;
 
+use msreg_udge::param::Scalar;
 use msreg_udge::presets::{Preset, TransformSpec, UdgeConfig};
 use msreg_udge::sources::SupervisedConfig;
 
@@ -19,7 +20,16 @@ fn every_config_file_loads() {
     names.sort();
     assert_eq!(
         names,
-        ["3dmatch", "3dmatch-supervised", "eth", "modelnet", "tum", "turntable", "turntable-fine"]
+        [
+            "3dmatch",
+            "3dmatch-supervised",
+            "eth",
+            "modelnet",
+            "tum",
+            "turntable",
+            "turntable-fine",
+            "turntable-fine-views"
+        ]
     );
     for name in &names {
         let path = dir.join(format!("{name}.toml"));
@@ -28,6 +38,9 @@ fn every_config_file_loads() {
         } else if name == "turntable-fine" {
             let turntable = UdgeConfig::load(&dir.join("turntable.toml")).unwrap();
             assert_fine_is_turntable_at_a_finer_grid(UdgeConfig::load(&path).unwrap(), turntable);
+        } else if name == "turntable-fine-views" {
+            let fine = UdgeConfig::load(&dir.join("turntable-fine.toml")).unwrap();
+            assert_views_is_fine_behind_a_turned_scanner(UdgeConfig::load(&path).unwrap(), fine);
         } else if let Some(preset) = Preset::from_name(name) {
             let loaded = UdgeConfig::load(&path).unwrap();
             assert_eq!(loaded, UdgeConfig::preset(preset).unwrap(), "{name}");
@@ -58,6 +71,24 @@ fn assert_turntable_is_modelnet_turning_about_y(mut turntable: UdgeConfig) {
     *rotation = [180.0; 3];
     turntable.name = "modelnet".into();
     assert_eq!(turntable, UdgeConfig::preset(Preset::ModelNet).unwrap());
+}
+
+/// The views file is the fine turntable file with one step put first: each side re-sampled
+/// by a scanner turned about y from the Stanford scans' z, at 1.5 times the pre-grid.
+fn assert_views_is_fine_behind_a_turned_scanner(mut views: UdgeConfig, fine: UdgeConfig) {
+    assert_eq!(views.name, "turntable-fine-views");
+    let first = views.augment.remove(0);
+    let pre_grid_m = f64::from(fine.pre_grid.unwrap().voxel_m);
+    match first {
+        TransformSpec::VirtualView { toward_sensor, max_turn_deg, pixel_m: Scalar::Fixed(p) } => {
+            assert_eq!(toward_sensor, [0.0, 0.0, 1.0]);
+            assert_eq!(max_turn_deg, [0.0, 60.0, 0.0]);
+            assert!((p - 1.5 * pre_grid_m).abs() < 1e-9, "pixel {p}");
+        }
+        other => panic!("expected a fixed-pixel virtual_view first, got {other:?}"),
+    }
+    views.name = fine.name.clone();
+    assert_eq!(views, fine);
 }
 
 /// The fine turntable pairs are the turntable ones with every sampling and matching length
