@@ -29,8 +29,9 @@ fn evaluate_bunny(data: &Path, descriptor: DescriptorChoice, out: &Path) -> Eval
     report
 }
 
+/// The mean inlier ratio over the three pairs: the table's `all pairs` row.
 fn mean_inlier_ratio(report: &EvalReport) -> f64 {
-    report.results.iter().map(|r| r.inlier_ratio).sum::<f64>() / report.results.len() as f64
+    report.summary.as_ref().unwrap().all_pairs.inlier_ratio
 }
 
 #[test]

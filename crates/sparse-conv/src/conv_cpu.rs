@@ -25,8 +25,8 @@ const MIN_BLOCKS: usize = 32;
 /// possible, for longer per-offset GEMMs (1024 rows instead of 256 made the 128-channel
 /// pass on the 19k-voxel fragment 3–8 % faster on one thread), but no fewer than
 /// [`MIN_BLOCKS`] blocks (19 blocks of 1024 rows on that fragment cut its 2-thread forward
-/// speed-up at 64 channels from 1.94–1.97 to 1.65–1.67). A function of the destination's size only,
-/// never of the thread count, so that results do not depend on the thread count.
+/// speed-up at 64 channels from 1.94–1.97 to 1.65–1.67). A function of the destination's
+/// size only, never of the thread count, so that results do not depend on the thread count.
 fn rows_per_block(n_dst: usize) -> usize {
     (n_dst / MIN_BLOCKS).clamp(MIN_ROWS_PER_BLOCK, MAX_ROWS_PER_BLOCK)
 }

@@ -7,7 +7,8 @@
 //!
 //! - [`transforms`]: the seeded transforms (crops, sensor dropout, periodic sampling,
 //!   lottery, resampling, noise, rotation, scale, grid, and our virtual re-scan from a
-//!   turned viewpoint), each keeping the base ids of its points ([`tracked::TrackedCloud`]) so that pairs survive subsampling.
+//!   turned viewpoint), each keeping the base ids of its points ([`tracked::TrackedCloud`])
+//!   so that pairs survive subsampling.
 //! - [`pair`]: the reference pair synthesis: two independent crops of one cloud, positives
 //!   from a random ball, independent augmentation, positives tracked and capped.
 //! - [`presets`]: the TOML configurations (`configs/udge/*.toml`) for 3DMatch, ETH, TUM and
