@@ -10,7 +10,7 @@ use std::sync::Arc;
 use candle_core::backend::BackendStorage as _;
 use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Tensor, bail};
 
-use crate::conv_cpu::{ConvDims, gather_gemm_scatter, weight_grad};
+use crate::conv_cpu::{ConvDims, WeightOrder, gather_gemm_scatter, weight_grad};
 use crate::error::{Error, Result};
 use crate::kernel_map::KernelMap;
 
@@ -182,7 +182,7 @@ impl CustomOp2 for SparseConvOp {
         let dims = ConvDims { c_src: c_in, c_dst: c_out, n_dst };
         let t = self.direction.is_transposed();
         let out = dispatch_float2!(self.name(), s1, l1, s2, l2, |x, w| {
-            gather_gemm_scatter(&self.map, t, x, w, dims)
+            gather_gemm_scatter(&self.map, t, x, w, WeightOrder::SrcDst, dims)
         });
         Ok((out, Shape::from((n_dst, c_out))))
     }
@@ -214,18 +214,6 @@ impl CustomOp2 for SparseConvOp {
     }
 }
 
-/// `(offsets, a, b)` → `(offsets, b, a)`, row-major.
-fn transpose_per_offset<T: Copy>(w: &[T], offsets: usize, a: usize, b: usize) -> Vec<T> {
-    let mut out = Vec::with_capacity(w.len());
-    for k in 0..offsets {
-        let wk = &w[k * a * b..(k + 1) * a * b];
-        for j in 0..b {
-            out.extend((0..a).map(|i| wk[i * b + j]));
-        }
-    }
-    out
-}
-
 /// `(grad_out, weight) → grad_features` of a [`SparseConvOp`] with the same map and
 /// direction: the reversed direction with each `W[δ]` transposed.
 #[derive(Debug, Clone)]
@@ -255,11 +243,9 @@ impl CustomOp2 for SparseConvDataGradOp {
         let n_dst = back.n_dst(&self.map);
         let dims = ConvDims { c_src: c_out, c_dst: c_in, n_dst };
         let t = back.is_transposed();
-        // Transposing the small weight once is cheaper than letting every per-block GEMM
-        // pack a transposed view of it.
+        // The forward weight `(offsets, c_in, c_out)` read as `(offsets, c_dst, c_src)`.
         let out = dispatch_float2!(self.name(), s1, l1, s2, l2, |dy, w| {
-            let w_t = transpose_per_offset(w, k, c_in, c_out);
-            gather_gemm_scatter(&self.map, t, dy, &w_t, dims)
+            gather_gemm_scatter(&self.map, t, dy, w, WeightOrder::DstSrc, dims)
         });
         Ok((out, Shape::from((n_dst, c_in))))
     }

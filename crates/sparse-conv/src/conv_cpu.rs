@@ -1,5 +1,10 @@
 //! CPU kernels of the sparse convolution: gather → GEMM → scatter per kernel offset.
 //!
+//! The forward and data-gradient passes in `f32` run the fused kernel of [`crate::fused`]
+//! where the CPU has AVX2 and FMA but no AVX-512 (5–14 % faster than the `gemm` path on
+//! every case of the benchmark, docs/BENCHMARKS.md); `f64`, other CPUs and the weight
+//! gradient run gather → `gemm` → scatter.
+//!
 //! Every kernel writes disjoint memory per rayon task, so there are no atomics and the
 //! result does not depend on the thread count: the forward and data-gradient kernels split
 //! the *destination rows* into fixed blocks, and the weight-gradient kernel computes one
@@ -7,6 +12,7 @@
 
 use rayon::prelude::*;
 
+use crate::fused::{Avx2Fma, PackedWeight};
 use crate::kernel_map::{KernelMap, OffsetPairs};
 use crate::matmul::{MatRef, Scalar, matmul};
 use crate::simd::{gather_rows, scatter_add_rows};
@@ -127,9 +133,153 @@ pub(crate) struct ConvDims {
     pub(crate) n_dst: usize,
 }
 
-/// `dst[o] = Σ_k Σ_{(s, o) ∈ pairs_k} src[s] · W_k`, with `W` stored `(offsets, c_src, c_dst)`
-/// and the pair sides chosen by `transposed` (see [`KernelMap`]). Returns the row-major `n_dst × c_dst` result.
-pub(crate) fn gather_gemm_scatter<T: Scalar>(
+/// How the weight of a [`gather_gemm_scatter`] is stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum WeightOrder {
+    /// `(offsets, c_src, c_dst)`: the convolution's own weight.
+    SrcDst,
+    /// `(offsets, c_dst, c_src)`: the forward weight, read by the data gradient.
+    DstSrc,
+}
+
+/// The element types of the convolution kernels, each with the fastest kernels it has.
+pub(crate) trait ConvScalar: Scalar {
+    /// See [`gather_gemm_scatter`].
+    fn gather_gemm_scatter(
+        map: &KernelMap,
+        transposed: bool,
+        src: &[Self],
+        weight: &[Self],
+        order: WeightOrder,
+        dims: ConvDims,
+    ) -> Vec<Self>;
+}
+
+impl ConvScalar for f64 {
+    fn gather_gemm_scatter(
+        map: &KernelMap,
+        transposed: bool,
+        src: &[Self],
+        weight: &[Self],
+        order: WeightOrder,
+        dims: ConvDims,
+    ) -> Vec<Self> {
+        gemm_gather_scatter(map, transposed, src, &src_dst_weight(weight, order, map, dims), dims)
+    }
+}
+
+impl ConvScalar for f32 {
+    fn gather_gemm_scatter(
+        map: &KernelMap,
+        transposed: bool,
+        src: &[Self],
+        weight: &[Self],
+        order: WeightOrder,
+        dims: ConvDims,
+    ) -> Vec<Self> {
+        match Avx2Fma::detect() {
+            Some(isa) => {
+                let packed = PackedWeight::new(
+                    weight,
+                    map.num_offsets(),
+                    dims.c_src,
+                    dims.c_dst,
+                    order == WeightOrder::DstSrc,
+                );
+                fused_gather_scatter(isa, map, transposed, src, &packed, dims.n_dst)
+            }
+            None => gemm_gather_scatter(
+                map,
+                transposed,
+                src,
+                &src_dst_weight(weight, order, map, dims),
+                dims,
+            ),
+        }
+    }
+}
+
+/// `weight` in the `(offsets, c_src, c_dst)` order, transposing every offset if needed.
+/// Transposing the small weight once is cheaper than letting every per-block GEMM pack a
+/// transposed view of it.
+fn src_dst_weight<'a, T: Scalar>(
+    weight: &'a [T],
+    order: WeightOrder,
+    map: &KernelMap,
+    dims: ConvDims,
+) -> std::borrow::Cow<'a, [T]> {
+    match order {
+        WeightOrder::SrcDst => std::borrow::Cow::Borrowed(weight),
+        WeightOrder::DstSrc => {
+            let (c_src, c_dst) = (dims.c_src, dims.c_dst);
+            let mut out = Vec::with_capacity(weight.len());
+            for w_k in weight.chunks_exact(c_src * c_dst).take(map.num_offsets()) {
+                for i in 0..c_src {
+                    out.extend((0..c_dst).map(|j| w_k[j * c_src + i]));
+                }
+            }
+            std::borrow::Cow::Owned(out)
+        }
+    }
+}
+
+/// `dst[o] = Σ_k Σ_{(s, o) ∈ pairs_k} src[s] · W_k`, with the pair sides chosen by
+/// `transposed` (see [`KernelMap`]) and `W` stored as `order` says. Returns the row-major
+/// `n_dst × c_dst` result. On x86-64 CPUs with AVX2 and FMA but no AVX-512, `f32` runs the
+/// fused kernel of [`crate::fused`]; everything else runs gather → `gemm` → scatter.
+///
+/// # Panics
+/// If `weight` does not hold `offsets · c_src · c_dst` values or `src` is shorter than the
+/// map's source rows (a caller bug).
+pub(crate) fn gather_gemm_scatter<T: ConvScalar>(
+    map: &KernelMap,
+    transposed: bool,
+    src: &[T],
+    weight: &[T],
+    order: WeightOrder,
+    dims: ConvDims,
+) -> Vec<T> {
+    T::gather_gemm_scatter(map, transposed, src, weight, order, dims)
+}
+
+/// The fused kernel's [`gather_gemm_scatter`]: the same destination blocks as the `gemm`
+/// path, each offset's pairs of a block handed to [`Avx2Fma::accumulate_offset`].
+fn fused_gather_scatter(
+    isa: Avx2Fma,
+    map: &KernelMap,
+    transposed: bool,
+    src: &[f32],
+    weight: &PackedWeight,
+    n_dst: usize,
+) -> Vec<f32> {
+    let c_dst = weight.c_dst();
+    let mut dst = par_zeroed(n_dst * c_dst);
+    if c_dst == 0 || n_dst == 0 {
+        return dst;
+    }
+    let block_rows = rows_per_block(n_dst);
+    let bounds = block_bounds(map, transposed, block_rows, n_dst.div_ceil(block_rows));
+    dst.par_chunks_mut(block_rows * c_dst).enumerate().for_each(|(block, dst_block)| {
+        let row0 = block * block_rows;
+        for (k, pairs) in map.pairs().iter().enumerate() {
+            let (gather, scatter) = roles(pairs, transposed);
+            let (lo, hi) = (bounds[k][block], bounds[k][block + 1]);
+            isa.accumulate_offset(
+                dst_block,
+                row0,
+                src,
+                &gather[lo..hi],
+                &scatter[lo..hi],
+                weight,
+                k,
+            );
+        }
+    });
+    dst
+}
+
+/// The `gemm` path of [`gather_gemm_scatter`], with `W` stored `(offsets, c_src, c_dst)`.
+fn gemm_gather_scatter<T: Scalar>(
     map: &KernelMap,
     transposed: bool,
     src: &[T],

@@ -7,7 +7,8 @@
 //!   (coordinate set, kernel, stride), reused by the matching transposed convolution.
 //! - [`tensor::SparseTensor`]: a sorted voxel set, an `N × C` candle feature tensor, a stride.
 //! - [`conv`]: the fused gather-GEMM-scatter convolution as a candle `CustomOp2` with
-//!   hand-written data and weight gradients, multi-threaded over disjoint output rows;
+//!   hand-written data and weight gradients, multi-threaded over disjoint output rows
+//!   (in `f32` on AVX2 CPUs, gather, multiply-add and scatter in one AVX2 kernel);
 //!   [`conv_slow`] is the reference built from candle ops.
 //! - [`batch_norm`]: a fused BatchNorm(+ReLU) over the active voxels with its backward.
 //! - [`layers`]: candle-nn style layers built from a `VarBuilder`.
@@ -47,6 +48,7 @@ mod conv_cpu;
 pub mod conv_slow;
 pub mod coords;
 pub mod error;
+mod fused;
 pub mod kernel_map;
 pub mod layers;
 mod matmul;

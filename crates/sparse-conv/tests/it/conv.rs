@@ -278,8 +278,11 @@ fn fast_and_slow(s: &Setup, w: &Tensor, r: &Tensor) -> [(Vec<f64>, Vec<f64>); 3]
 fn fused_op_matches_the_slow_candle_reference_in_f32_and_f64() {
     let mut rng = rng(13);
     for &case in CASES {
-        for (dtype, tol) in [(DType::F64, 1e-12), (DType::F32, 1e-5)] {
-            let (c_in, c_out) = (16, 8);
+        // 8 and 40 output channels: the fused f32 kernel's partial and whole 16-column panels
+        // (on CPUs where the op picks it; the kernel's own tests cover the rest).
+        for (dtype, tol, (c_in, c_out)) in
+            [(DType::F64, 1e-12, (16, 8)), (DType::F32, 1e-5, (16, 8)), (DType::F32, 1e-5, (7, 40))]
+        {
             let s = setup(&mut rng, case, 7, 1, c_in, dtype);
             let w = random_tensor(&mut rng, &[case.1.pow(3), c_in, c_out], dtype);
             let r = random_tensor(&mut rng, &[s.plan.out_coords.len(), c_out], dtype);
