@@ -1,7 +1,7 @@
 //! CPU kernels of the sparse convolution: gather → GEMM → scatter per kernel offset.
 //!
 //! The forward and data-gradient passes in `f32` run the fused kernel of [`crate::fused`]
-//! where the CPU has AVX2 and FMA but no AVX-512 (5–14 % faster than the `gemm` path on
+//! where the CPU has AVX2 and FMA but no AVX-512 (6–22 % faster than the `gemm` path on
 //! every case of the benchmark, docs/BENCHMARKS.md); `f64`, other CPUs and the weight
 //! gradient run gather → `gemm` → scatter.
 //!

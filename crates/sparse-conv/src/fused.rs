@@ -60,16 +60,21 @@ impl PackedWeight {
         let panels = c_dst.div_ceil(PANEL);
         let mut lines = vec![Line([0.0; PANEL]); offsets * panels * c_src];
         let w_len = c_src * c_dst;
-        for k in 0..offsets {
-            let w_k = &weight[k * w_len..(k + 1) * w_len];
-            for p in 0..panels {
-                let panel = &mut lines[(k * panels + p) * c_src..(k * panels + p + 1) * c_src];
+        if w_len == 0 {
+            return Self { lines, c_src, c_dst, panels };
+        }
+        for (offset_lines, w_k) in lines.chunks_mut(panels * c_src).zip(weight.chunks(w_len)) {
+            for (p, panel) in offset_lines.chunks_mut(c_src).enumerate() {
+                let j0 = p * PANEL;
+                let width = (c_dst - j0).min(PANEL);
                 for (i, line) in panel.iter_mut().enumerate() {
-                    for (lane, v) in line.0.iter_mut().enumerate() {
-                        let j = p * PANEL + lane;
-                        if j < c_dst {
-                            *v = if transposed { w_k[j * c_src + i] } else { w_k[i * c_dst + j] };
+                    let line = &mut line.0[..width];
+                    if transposed {
+                        for (lane, v) in line.iter_mut().enumerate() {
+                            *v = w_k[(j0 + lane) * c_src + i];
                         }
+                    } else {
+                        line.copy_from_slice(&w_k[i * c_dst + j0..][..width]);
                     }
                 }
             }
