@@ -27,20 +27,15 @@ const MAX_ROWS_PER_BLOCK: usize = 1024;
 /// thread idle for long.
 const MIN_BLOCKS: usize = 32;
 
-/// Destination rows per rayon task of the forward and data-gradient kernels: as many as
-/// possible, for longer per-offset GEMMs (1024 rows instead of 256 made the 128-channel
-/// pass on the 19k-voxel fragment 3–8 % faster on one thread), but no fewer than
-/// [`MIN_BLOCKS`] blocks (19 blocks of 1024 rows on that fragment cut its 2-thread forward
+/// Destination rows per rayon task of the forward and data-gradient kernels (and per block of
+/// the weight gradient's lanes): as many as possible, for longer per-offset GEMMs (1024 rows
+/// instead of 256 made the 128-channel pass on the 19k-voxel fragment 3–8 % faster on one
+/// thread), but no fewer than [`MIN_BLOCKS`] blocks (19 blocks of 1024 rows on that fragment cut its 2-thread forward
 /// speed-up at 64 channels from 1.94–1.97 to 1.65–1.67). A function of the destination's
 /// size only, never of the thread count, so that results do not depend on the thread count.
 fn rows_per_block(n_dst: usize) -> usize {
     (n_dst / MIN_BLOCKS).clamp(MIN_ROWS_PER_BLOCK, MAX_ROWS_PER_BLOCK)
 }
-
-/// Destination rows per block of the weight gradient: about 450 pairs per offset on surface
-/// data, enough for an efficient `c_in × c_out` GEMM over them, and blocks small enough
-/// (19 on a 20k-voxel fragment) that the lanes get nearly equal work.
-const ROWS_PER_WEIGHT_BLOCK: usize = 1024;
 
 /// Independent accumulators of the weight gradient: enough to balance a few threads, few
 /// enough that the accumulators (`lanes × offsets × c_in × c_out`) stay small.
@@ -373,9 +368,14 @@ pub(crate) fn weight_grad<T: Scalar>(
     if w_len == 0 || n_dst == 0 {
         return dw;
     }
-    let n_blocks = n_dst.div_ceil(ROWS_PER_WEIGHT_BLOCK);
+    // The forward's blocks: 1024 rows each on the 19k-voxel fragment made 19 blocks, so the
+    // 8 lanes held 2 or 3 each and 2 threads split them up to 10 : 9; at 593 rows (32 blocks)
+    // the 64-channel weight gradient went from 1.89–1.90× to 1.97–1.98× on 2 threads, the
+    // same on 1 thread.
+    let block_rows = rows_per_block(n_dst);
+    let n_blocks = n_dst.div_ceil(block_rows);
     let lanes = WEIGHT_GRAD_LANES.min(n_blocks);
-    let bounds = block_bounds(map, transposed, ROWS_PER_WEIGHT_BLOCK, n_blocks);
+    let bounds = block_bounds(map, transposed, block_rows, n_blocks);
     let block_pairs: Vec<usize> =
         (0..n_blocks).map(|b| bounds.iter().map(|kb| kb[b + 1] - kb[b]).sum()).collect();
     let partials: Vec<Vec<T>> = lane_ranges(&block_pairs, lanes)
