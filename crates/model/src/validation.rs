@@ -4,7 +4,7 @@
 use std::collections::HashMap;
 
 use msreg_geometry::matcher::{MatcherConfig, MutualMatcher};
-use msreg_geometry::ports::{DescriptorExtractor as _, FeatureMatcher as _, TrainingPair};
+use msreg_geometry::ports::{DescriptorExtractor, FeatureMatcher as _, TrainingPair};
 
 use crate::error::{Error, Result};
 use crate::extractor::MsSvConvExtractor;
@@ -45,13 +45,16 @@ pub struct ValidationReport {
 /// random sample of each cloud. Without one (UDGE pairs), only source points with a known
 /// positive are sampled and `q` must lie within τ1 of that positive's target point.
 ///
+/// Any extractor whose errors convert into ours will do: the trainer validates with
+/// [`MsSvConvExtractor`], a test may bring descriptors computed otherwise.
+///
 /// # Errors
 /// [`Error::Training`] for a pair without pose and without positives; descriptor errors.
-pub fn inlier_ratio(
-    extractor: &MsSvConvExtractor,
-    pair: &TrainingPair,
-    test: &MatchTest,
-) -> Result<f64> {
+pub fn inlier_ratio<E>(extractor: &E, pair: &TrainingPair, test: &MatchTest) -> Result<f64>
+where
+    E: DescriptorExtractor,
+    Error: From<E::Error>,
+{
     let d_src = extractor.describe(&pair.src)?;
     let d_tgt = extractor.describe(&pair.tgt)?;
     let partner: HashMap<u32, u32> = pair.positives.iter().rev().map(|c| (c.src, c.tgt)).collect();
