@@ -30,9 +30,10 @@ const MIN_BLOCKS: usize = 32;
 /// Destination rows per rayon task of the forward and data-gradient kernels (and per block of
 /// the weight gradient's lanes): as many as possible, for longer per-offset GEMMs (1024 rows
 /// instead of 256 made the 128-channel pass on the 19k-voxel fragment 3–8 % faster on one
-/// thread), but no fewer than [`MIN_BLOCKS`] blocks (19 blocks of 1024 rows on that fragment cut its 2-thread forward
-/// speed-up at 64 channels from 1.94–1.97 to 1.65–1.67). A function of the destination's
-/// size only, never of the thread count, so that results do not depend on the thread count.
+/// thread), but no fewer than [`MIN_BLOCKS`] blocks (19 blocks of 1024 rows on that fragment
+/// cut its 2-thread forward speed-up at 64 channels from 1.94–1.97 to 1.65–1.67). A function of
+/// the destination's size only, never of the thread count, so that results do not depend on the
+/// thread count.
 fn rows_per_block(n_dst: usize) -> usize {
     (n_dst / MIN_BLOCKS).clamp(MIN_ROWS_PER_BLOCK, MAX_ROWS_PER_BLOCK)
 }
@@ -204,6 +205,9 @@ fn src_dst_weight<'a, T: Scalar>(
     dims: ConvDims,
 ) -> std::borrow::Cow<'a, [T]> {
     match order {
+        // With no channels on a side the weight is empty either way (and `chunks_exact(0)`
+        // would panic).
+        _ if dims.c_src * dims.c_dst == 0 => std::borrow::Cow::Borrowed(weight),
         WeightOrder::SrcDst => std::borrow::Cow::Borrowed(weight),
         WeightOrder::DstSrc => {
             let (c_src, c_dst) = (dims.c_src, dims.c_dst);

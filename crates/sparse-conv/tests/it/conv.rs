@@ -355,6 +355,25 @@ fn empty_input_gives_empty_output_and_zero_gradients() {
 }
 
 #[test]
+fn zero_channels_give_empty_features_and_zero_gradients_in_both_dtypes() {
+    let mut rng = rng(21);
+    for dtype in [DType::F32, DType::F64] {
+        for (c_in, c_out) in [(0, 3), (3, 0), (0, 0)] {
+            let s = setup(&mut rng, (Kind::Submanifold, 3, 1), 6, 1, c_in, dtype);
+            let xv = Var::from_tensor(s.input.features()).unwrap();
+            let w = Var::zeros((27, c_in, c_out), dtype, &Device::Cpu).unwrap();
+            let y =
+                sparse_conv(xv.as_tensor(), w.as_tensor(), &s.plan.map, s.plan.direction).unwrap();
+            assert_eq!(y.dims(), &[s.plan.out_coords.len(), c_out], "{dtype:?} {c_in}→{c_out}");
+            let g = y.sum_all().unwrap().backward().unwrap();
+            let dx = flat(g.get(xv.as_tensor()).unwrap());
+            assert_eq!(dx.len(), s.input.len() * c_in);
+            assert!(dx.iter().all(|v| *v == 0.0), "{dtype:?} {c_in}→{c_out}");
+        }
+    }
+}
+
+#[test]
 fn duplicate_coordinates_and_bad_shapes_are_errors() {
     let c = VoxelCoord::new(0, -1, -2, -3);
     let feats = Tensor::zeros((2, 1), DType::F32, &Device::Cpu).unwrap();
