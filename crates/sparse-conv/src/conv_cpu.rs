@@ -138,60 +138,51 @@ pub(crate) enum WeightOrder {
     DstSrc,
 }
 
-/// The element types of the convolution kernels, each with the fastest kernels it has.
+/// The element types of the convolution kernels: each may bring a faster kernel than the
+/// `gemm` path, which every type has.
 pub(crate) trait ConvScalar: Scalar {
-    /// See [`gather_gemm_scatter`].
-    fn gather_gemm_scatter(
-        map: &KernelMap,
-        transposed: bool,
-        src: &[Self],
-        weight: &[Self],
-        order: WeightOrder,
-        dims: ConvDims,
-    ) -> Vec<Self>;
-}
-
-impl ConvScalar for f64 {
-    fn gather_gemm_scatter(
-        map: &KernelMap,
-        transposed: bool,
-        src: &[Self],
-        weight: &[Self],
-        order: WeightOrder,
-        dims: ConvDims,
-    ) -> Vec<Self> {
-        gemm_gather_scatter(map, transposed, src, &src_dst_weight(weight, order, map, dims), dims)
+    /// [`gather_gemm_scatter`] by this type's own kernel where it has one on this CPU;
+    /// `None` leaves the call to the `gemm` path.
+    fn fused_gather_scatter(
+        _map: &KernelMap,
+        _transposed: bool,
+        _src: &[Self],
+        _weight: &[Self],
+        _order: WeightOrder,
+        _dims: ConvDims,
+    ) -> Option<Vec<Self>> {
+        None
     }
 }
 
+impl ConvScalar for f64 {}
+
 impl ConvScalar for f32 {
-    fn gather_gemm_scatter(
+    fn fused_gather_scatter(
         map: &KernelMap,
         transposed: bool,
         src: &[Self],
         weight: &[Self],
         order: WeightOrder,
         dims: ConvDims,
-    ) -> Vec<Self> {
-        match Avx2Fma::detect() {
-            Some(isa) => {
-                let packed = PackedWeight::new(
-                    weight,
-                    map.num_offsets(),
-                    dims.c_src,
-                    dims.c_dst,
-                    order == WeightOrder::DstSrc,
-                );
-                fused_gather_scatter(isa, map, transposed, src, &packed, dims.n_dst)
-            }
-            None => gemm_gather_scatter(
-                map,
-                transposed,
-                src,
-                &src_dst_weight(weight, order, map, dims),
-                dims,
-            ),
-        }
+    ) -> Option<Vec<Self>> {
+        let isa = Avx2Fma::detect()?;
+        let packed = PackedWeight::new(
+            weight,
+            map.num_offsets(),
+            dims.c_src,
+            dims.c_dst,
+            order == WeightOrder::DstSrc,
+        );
+        Some(by_destination_blocks(
+            map,
+            transposed,
+            dims,
+            |_| (),
+            |(), dst_block, row0, k, gather, scatter| {
+                isa.accumulate_offset(dst_block, row0, src, gather, scatter, &packed, k);
+            },
+        ))
     }
 }
 
@@ -238,42 +229,42 @@ pub(crate) fn gather_gemm_scatter<T: ConvScalar>(
     order: WeightOrder,
     dims: ConvDims,
 ) -> Vec<T> {
-    T::gather_gemm_scatter(map, transposed, src, weight, order, dims)
+    T::fused_gather_scatter(map, transposed, src, weight, order, dims).unwrap_or_else(|| {
+        gemm_gather_scatter(map, transposed, src, &src_dst_weight(weight, order, map, dims), dims)
+    })
 }
 
-/// The fused kernel's [`gather_gemm_scatter`]: the same destination blocks as the `gemm`
-/// path, each offset's pairs of a block handed to [`Avx2Fma::accumulate_offset`].
-fn fused_gather_scatter(
-    isa: Avx2Fma,
+/// The destination of a [`gather_gemm_scatter`], zero-filled, with `step(state, dst_block,
+/// row0, k, gather, scatter)` adding offset `k`'s pairs of each destination block (rows
+/// `row0..`) into it: one rayon task per block, all offsets of a block in order, so tasks
+/// write disjoint rows. Each task's `state` comes from `new_state(block_rows)`.
+fn by_destination_blocks<T: Scalar, S>(
     map: &KernelMap,
     transposed: bool,
-    src: &[f32],
-    weight: &PackedWeight,
-    n_dst: usize,
-) -> Vec<f32> {
-    let c_dst = weight.c_dst();
+    dims: ConvDims,
+    new_state: impl Fn(usize) -> S + Sync + Send,
+    step: impl Fn(&mut S, &mut [T], usize, usize, &[u32], &[u32]) + Sync + Send,
+) -> Vec<T> {
+    let ConvDims { c_dst, n_dst, .. } = dims;
     let mut dst = par_zeroed(n_dst * c_dst);
     if c_dst == 0 || n_dst == 0 {
         return dst;
     }
     let block_rows = rows_per_block(n_dst);
     let bounds = block_bounds(map, transposed, block_rows, n_dst.div_ceil(block_rows));
-    dst.par_chunks_mut(block_rows * c_dst).enumerate().for_each(|(block, dst_block)| {
-        let row0 = block * block_rows;
-        for (k, pairs) in map.pairs().iter().enumerate() {
-            let (gather, scatter) = roles(pairs, transposed);
-            let (lo, hi) = (bounds[k][block], bounds[k][block + 1]);
-            isa.accumulate_offset(
-                dst_block,
-                row0,
-                src,
-                &gather[lo..hi],
-                &scatter[lo..hi],
-                weight,
-                k,
-            );
-        }
-    });
+    dst.par_chunks_mut(block_rows * c_dst).enumerate().for_each_init(
+        || new_state(block_rows),
+        |state, (block, dst_block)| {
+            let row0 = block * block_rows;
+            for (k, pairs) in map.pairs().iter().enumerate() {
+                let (gather, scatter) = roles(pairs, transposed);
+                let (lo, hi) = (bounds[k][block], bounds[k][block + 1]);
+                if lo < hi {
+                    step(state, dst_block, row0, k, &gather[lo..hi], &scatter[lo..hi]);
+                }
+            }
+        },
+    );
     dst
 }
 
@@ -285,42 +276,29 @@ fn gemm_gather_scatter<T: Scalar>(
     weight: &[T],
     dims: ConvDims,
 ) -> Vec<T> {
-    let ConvDims { c_src, c_dst, n_dst } = dims;
-    let mut dst = par_zeroed(n_dst * c_dst);
-    if c_dst == 0 || n_dst == 0 {
-        return dst;
-    }
+    let ConvDims { c_src, c_dst, .. } = dims;
     let w_len = c_src * c_dst;
-    let block_rows = rows_per_block(n_dst);
-    let bounds = block_bounds(map, transposed, block_rows, n_dst.div_ceil(block_rows));
-    dst.par_chunks_mut(block_rows * c_dst).enumerate().for_each_init(
+    by_destination_blocks(
+        map,
+        transposed,
+        dims,
         // The product buffer never needs more than one block of rows: no per-offset resize.
-        || (Vec::new(), vec![T::ZERO; block_rows * c_dst]),
-        |(gather_buf, product_buf), (block, dst_block)| {
-            let row0 = block * block_rows;
-            for (k, pairs) in map.pairs().iter().enumerate() {
-                let (gather, scatter) = roles(pairs, transposed);
-                let (lo, hi) = (bounds[k][block], bounds[k][block + 1]);
-                if lo == hi {
-                    continue;
-                }
-                let (gather, scatter) = (&gather[lo..hi], &scatter[lo..hi]);
-                let m = hi - lo;
-                let w_k = MatRef::row_major(&weight[k * w_len..(k + 1) * w_len], c_dst);
-                let lhs = rows_view(src, c_src, gather, gather_buf);
-                if is_contiguous_run(scatter) {
-                    // The centre offset of a submanifold map is the identity: accumulate in place.
-                    let r0 = scatter[0] as usize - row0;
-                    matmul(m, c_dst, c_src, &mut dst_block[r0 * c_dst..], c_dst, true, lhs, w_k);
-                } else {
-                    let product = &mut product_buf[..m * c_dst];
-                    matmul(m, c_dst, c_src, product, c_dst, false, lhs, w_k);
-                    scatter_add_rows(dst_block, product, scatter, row0, c_dst);
-                }
+        |block_rows| (Vec::new(), vec![T::ZERO; block_rows * c_dst]),
+        |(gather_buf, product_buf), dst_block, row0, k, gather, scatter| {
+            let m = gather.len();
+            let w_k = MatRef::row_major(&weight[k * w_len..(k + 1) * w_len], c_dst);
+            let lhs = rows_view(src, c_src, gather, gather_buf);
+            if is_contiguous_run(scatter) {
+                // The centre offset of a submanifold map is the identity: accumulate in place.
+                let r0 = scatter[0] as usize - row0;
+                matmul(m, c_dst, c_src, &mut dst_block[r0 * c_dst..], c_dst, true, lhs, w_k);
+            } else {
+                let product = &mut product_buf[..m * c_dst];
+                matmul(m, c_dst, c_src, product, c_dst, false, lhs, w_k);
+                scatter_add_rows(dst_block, product, scatter, row0, c_dst);
             }
         },
-    );
-    dst
+    )
 }
 
 /// Splits blocks `0..block_pairs.len()` into `lanes` consecutive ranges of about equal pair

@@ -82,11 +82,6 @@ impl PackedWeight {
         Self { lines, c_src, c_dst, panels }
     }
 
-    /// Output channels.
-    pub(crate) fn c_dst(&self) -> usize {
-        self.c_dst
-    }
-
     /// The `c_src` lines of panel `p` of offset `k`.
     fn panel(&self, k: usize, p: usize) -> &[Line] {
         let start = (k * self.panels + p) * self.c_src;
