@@ -192,3 +192,50 @@ fn eval_on_a_two_pair_fixture_checks_every_number() {
     }
     std::fs::remove_dir_all(&root).unwrap();
 }
+
+/// The held-out check and the robustness harness through the engine: a split that puts a
+/// fragment outside `test` refuses the run before any pair is evaluated, one that holds every
+/// fragment out lets it through and says so; a perturbed run (each source turned by a
+/// uniformly random rotation about its centroid) is scored against the turned ground truth.
+#[test]
+fn eval_refuses_pairs_outside_the_split_and_scores_perturbed_pairs() {
+    use msreg_bench::perturb::Perturbation;
+    use msreg_bench::splits::Split;
+    use xtask::pipeline::NormalsTowards;
+
+    let root = std::env::temp_dir().join(format!("msreg-e2e-split-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let scene = root.join("synthetic-rooms");
+    write_fixture(&scene);
+    let out = root.join("out");
+    let mut config = EvalConfig::paper(Dataset::ThreeDMatch, &scene, EstimatorChoice::Ransac, &out);
+    config.normals_towards = NormalsTowards::Centroid;
+
+    let split_text = |test: &str, validation: &str| {
+        format!("name = \"t\"\ntest = [{test}]\nvalidation = [{validation}]\n")
+    };
+    let leaky = split_text(
+        r#""synthetic-rooms/cloud_bin_0.ply", "synthetic-rooms/cloud_bin_1.ply""#,
+        r#""synthetic-rooms/cloud_bin_[24].ply""#,
+    );
+    config.split = Some(Split::from_toml(&leaky, Path::new("t.toml"), &root).unwrap());
+    let err = run(&config).unwrap_err().to_string();
+    assert!(err.contains("1 of 2 pairs are not held out"), "{err}");
+    assert!(err.contains("synthetic-rooms/2_4") && err.contains("`validation`"), "{err}");
+    assert!(!config.json_path.exists(), "nothing was evaluated");
+
+    let held_out = split_text(r#""synthetic-rooms/*.ply""#, "");
+    config.split = Some(Split::from_toml(&held_out, Path::new("t.toml"), &root).unwrap());
+    config.perturbations = vec![Perturbation::RandomRotation];
+    let report = run(&config).unwrap();
+    assert!(report.failed.is_empty(), "{:?}", report.failed);
+    assert!(report.markdown.contains("Every pair is held out under split t."));
+    assert!(report.markdown.contains("perturbed: so3"));
+    for r in &report.results {
+        assert!(!r.seen_in_training);
+        // Success is measured against the ground truth composed with the turn: with the
+        // dataset's own ground truth the turned source would be tens of degrees off.
+        assert!(r.valid && r.success, "{r:?}");
+    }
+    std::fs::remove_dir_all(&root).unwrap();
+}

@@ -7,9 +7,13 @@
 //! - [`metrics`]: feature-match recall, scaled registration error, RRE / RTE, the official
 //!   3DMatch registration recall with its `gt.info` reader, per-stage times;
 //! - [`report`]: per-pair results, their per-scene aggregation and the Markdown table;
+//! - [`perturb`]: seeded perturbations of pairs (rotation, density, noise, overlap) with the
+//!   ground truth kept exact, for robustness sweeps;
 //! - [`plot`]: charts of results (FMR against τ2, success per scene, inlier-ratio
 //!   histograms) as SVG and PNG;
-//! - [`render`]: pictures of registrations.
+//! - [`render`]: pictures of registrations;
+//! - [`splits`]: the fixed train / validation / test split of a data folder, and the check
+//!   that a pair is not made of scans a model trained on.
 //!
 //! The 3DMatch `gt.log` format is read by `msreg_geometry::io::gt_log`, since training-pair
 //! sources need it too. The pipeline that produces the results (`cargo xtask eval`) lives in
@@ -19,8 +23,10 @@ pub mod datasets;
 pub mod error;
 mod glyphs;
 pub mod metrics;
+pub mod perturb;
 pub mod plot;
 pub mod render;
 pub mod report;
+pub mod splits;
 
 pub use error::{Error, Result};

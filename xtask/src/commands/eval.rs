@@ -3,14 +3,17 @@
 //! Markdown table and the comparison charts (SVG and PNG) of every method evaluated on the
 //! same dataset folder (the engine is `xtask::eval`).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context as _;
 use clap::{Args, ValueEnum};
 use msreg_bench::datasets::{Dataset, LoadOptions};
 use msreg_bench::metrics::SuccessThresholds;
+use msreg_bench::perturb::Perturbation;
+use msreg_bench::splits::Split;
 use xtask::eval::plots::{Comparison, Method, methods_beside};
+use xtask::eval::sweep::{self, Sweep};
 use xtask::eval::{EstimatorChoice, EvalConfig, run};
 use xtask::pipeline::{DescriptorChoice, NormalsTowards};
 
@@ -84,6 +87,25 @@ pub(crate) struct EvalArgs {
     /// Seed of every random choice.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Perturb every pair before it is evaluated, the ground truth following exactly
+    /// (repeatable, applied in order): `so3` (uniform random rotation of the source about
+    /// its centroid), `rotate:DEG`, `thin:KEEP`, `bands:K[:WIDTH_M]` (1 of K shells by
+    /// distance from the sensor), `plane-bands:K[:WIDTH_M]`, `falloff:EXPONENT`,
+    /// `noise:SIGMA_M`, `overlap:RATIO` (both clouds cropped). Seeded by --seed.
+    #[arg(long, value_name = "SPEC")]
+    perturb: Vec<String>,
+    /// A split file (configs/splits/*.toml, its patterns relative to --data-root): refuse
+    /// every pair with a cloud outside its `test` group or in the model's training data.
+    #[arg(long)]
+    split: Option<PathBuf>,
+    /// The folder --split's patterns are relative to.
+    #[arg(long, default_value = "../shared/data")]
+    data_root: PathBuf,
+    /// Evaluate once per level and chart the figures against the level, one line per method
+    /// swept into the same --out: `rotation` (0-180 degrees), `density` (thin:0.3, bands:2-4),
+    /// `overlap` (0.3-0.1), `noise`, or levels `none,SPEC[+SPEC],...`. Under --perturb.
+    #[arg(long, value_name = "SWEEP")]
+    sweep: Option<String>,
     /// Output folder: descriptor cache, default JSON / Markdown / SVG paths.
     #[arg(long, default_value = "target/eval")]
     out: PathBuf,
@@ -201,6 +223,13 @@ fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
     c.refine = args.refine;
     c.noise_bound_m = args.noise_bound;
     c.seed = args.seed;
+    c.perturbations = args
+        .perturb
+        .iter()
+        .map(|p| Perturbation::parse(p))
+        .collect::<Result<_, _>>()
+        .context("--perturb")?;
+    c.split = args.split.as_deref().map(|s| Split::load(s, &args.data_root)).transpose()?;
     c.jobs = args.jobs.unwrap_or_else(|| (rayon::current_num_threads() / 2).max(1));
     c.max_pairs = args.max_pairs;
     let stem = stem(&c);
@@ -229,6 +258,9 @@ fn stem(c: &EvalConfig) -> String {
 
 pub(crate) fn run_command(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     let c = config(args)?;
+    if let Some(spec) = &args.sweep {
+        return run_sweep_command(args, &c, &Sweep::parse(spec)?);
+    }
     let report = run(&c)?;
     let stem = stem(&c);
     let md_path = args.markdown.clone().unwrap_or_else(|| args.out.join(format!("{stem}.md")));
@@ -266,4 +298,33 @@ pub(crate) fn run_command(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     } else {
         ExitCode::from(1)
     })
+}
+
+/// `--sweep`: every level evaluated, then the table and charts of every method swept into
+/// the same folder.
+fn run_sweep_command(args: &EvalArgs, c: &EvalConfig, sweep: &Sweep) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(
+        args.json.is_none(),
+        "--sweep writes one results file per level: leave out --json"
+    );
+    let prefix = data_prefix(c);
+    let dir = sweep::sweep_dir(&args.out, &prefix, sweep);
+    let mut method = method_label(c);
+    if !c.perturbations.is_empty() {
+        method = format!("{method}-{}", c.perturbation_label().replace([':', '+', '.'], "_"));
+    }
+    let mine = sweep::run_sweep(c, sweep, &dir, &method)?;
+    let methods = sweep::gather(&dir)?;
+    let table = sweep::table(sweep, &methods);
+    println!("{table}");
+    let stem = dir.display().to_string();
+    std::fs::write(format!("{stem}.md"), &table).with_context(|| format!("writing {stem}.md"))?;
+    let title = prefix.trim_end_matches('-');
+    for (name, chart) in sweep::charts(sweep, &methods, title) {
+        let [svg, png] = chart.save(Path::new(&format!("{stem}-{name}")))?;
+        println!("plot: {} and {}", svg.display(), png.display());
+    }
+    println!("table: {stem}.md; per-level results under {}", dir.join(&method).display());
+    let complete = mine.levels.iter().all(|l| l.failed == 0);
+    Ok(if complete { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }

@@ -14,6 +14,7 @@ use std::process::ExitCode;
 use anyhow::Context as _;
 use clap::Args;
 use msreg_bench::datasets::rgbd::{DepthFrame, Intrinsics, TUM_DEPTH_UNITS_PER_M, read_intrinsics};
+use msreg_bench::splits::frame_stem;
 use msreg_geometry::io::{Format, write_ply};
 
 use super::PresetArg;
@@ -207,9 +208,8 @@ fn loose_depth_frame(path: &Path) -> Option<DepthFrame> {
 /// Writes the frame's points as `frames_dir/<parent folders>-<stem>.ply` (once) and returns
 /// the file.
 fn back_project(frame: &DepthFrame, png: &Path, frames_dir: &Path) -> anyhow::Result<PathBuf> {
-    let stem = png.with_extension("");
-    let parts: Vec<_> = stem.components().map(|c| c.as_os_str().to_string_lossy()).collect();
-    let out = frames_dir.join(format!("{}.ply", parts[parts.len().saturating_sub(3)..].join("-")));
+    // The name `eval` recognises in a model's training list (msreg_bench::splits).
+    let out = frames_dir.join(format!("{}.ply", frame_stem(png)));
     if !out.is_file() {
         let cloud = frame.back_project()?;
         std::fs::create_dir_all(frames_dir)

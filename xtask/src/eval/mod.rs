@@ -15,6 +15,7 @@
 pub mod cache;
 pub mod plots;
 pub mod results;
+pub mod sweep;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -26,7 +27,9 @@ use msreg_bench::metrics::{
     FmrConfig, StageTimes, SuccessThresholds, information_error, pair_match_stats,
     registration_errors, scaled_registration_error,
 };
+use msreg_bench::perturb::{PerturbConfig, Perturbation, perturb_pair};
 use msreg_bench::report::{PairResult, Summary, SummaryConfig, render_markdown, summarize};
+use msreg_bench::splits::{Split, TrainingScans};
 use msreg_geometry::matcher::{MatcherConfig, MutualMatcher};
 use msreg_geometry::ports::{
     DescriptorExtractor as _, FeatureMatcher as _, Refiner as _, RobustEstimator as _,
@@ -101,6 +104,12 @@ pub struct EvalConfig {
     pub noise_bound_m: Option<f64>,
     /// Seed of every random choice.
     pub seed: u64,
+    /// Applied to every pair, in order, before it is evaluated (the robustness harness,
+    /// [`msreg_bench::perturb`]); the ground truth follows them exactly.
+    pub perturbations: Vec<Perturbation>,
+    /// The held-out split: when set, a pair with a cloud outside its `test` group, or one the
+    /// model trained on, is refused before anything is evaluated.
+    pub split: Option<Split>,
     /// Pairs evaluated at the same time (each pair also uses every thread inside).
     pub jobs: usize,
     /// Evaluate at most this many pairs (in dataset order), for quick looks.
@@ -143,6 +152,8 @@ impl EvalConfig {
             refine: false,
             noise_bound_m: None,
             seed: 0,
+            perturbations: Vec::new(),
+            split: None,
             jobs: 1,
             max_pairs: None,
             cache_dir: out_dir.join("cache"),
@@ -155,7 +166,8 @@ impl EvalConfig {
     pub fn fingerprint(&self) -> String {
         format!(
             "dataset={} descriptor={} model={:?} model_modified={:?} estimator={} voxel={:?} \
-             points={} tau1={} rot<{} trans<{} normals={:?} refine={} noise_bound={:?} seed={}",
+             points={} tau1={} rot<{} trans<{} normals={:?} refine={} noise_bound={:?} seed={} \
+             perturb={}",
             self.dataset.name(),
             self.descriptor.name(),
             self.descriptor.model(),
@@ -172,8 +184,17 @@ impl EvalConfig {
             self.normals_towards,
             self.refine,
             self.noise_bound_m,
-            self.seed
+            self.seed,
+            self.perturbation_label()
         )
+    }
+
+    /// The perturbations as the command line writes them (`so3+thin:0.3`), `none` without.
+    pub fn perturbation_label(&self) -> String {
+        if self.perturbations.is_empty() {
+            return "none".into();
+        }
+        self.perturbations.iter().map(ToString::to_string).collect::<Vec<_>>().join("+")
     }
 }
 
@@ -219,6 +240,8 @@ pub fn run(config: &EvalConfig) -> anyhow::Result<EvalReport> {
     tracing::info!(pairs = list.pairs.len(), skipped = list.skipped.len(), "dataset loaded");
     let pairs: Vec<&EvalPair> =
         list.pairs.iter().take(config.max_pairs.unwrap_or(usize::MAX)).collect();
+    let training = training_scans(&config.descriptor)?;
+    check_held_out(&pairs, config.split.as_ref(), &training)?;
 
     let fingerprint = config.fingerprint();
     let (mut done, ignored) = read_finished(&config.json_path, &fingerprint)?;
@@ -241,7 +264,10 @@ pub fn run(config: &EvalConfig) -> anyhow::Result<EvalReport> {
         let outcomes: Vec<_> = chunk
             .par_iter()
             .map(|pair| {
-                let outcome = evaluate_pair(pair, config, &descriptor);
+                let outcome = evaluate_pair(pair, config, &descriptor).map(|mut r| {
+                    r.seen_in_training = training.seen(pair);
+                    r
+                });
                 if let Ok(result) = &outcome {
                     writer.append(result)?;
                 }
@@ -265,15 +291,59 @@ pub fn run(config: &EvalConfig) -> anyhow::Result<EvalReport> {
 
     let results: Vec<PairResult> = pairs.iter().filter_map(|p| done.remove(&key(p))).collect();
     let title = format!(
-        "{} ({}): {} + {}{}",
+        "{} ({}): {} + {}{}{}",
         config.dataset.name(),
         config.root.display(),
         config.descriptor.name(),
         config.estimator.name(),
-        if config.refine { " + icp" } else { "" }
+        if config.refine { " + icp" } else { "" },
+        if config.perturbations.is_empty() {
+            String::new()
+        } else {
+            format!(", perturbed: {}", config.perturbation_label())
+        }
     );
     let (summary, markdown, summary_config) = report(&title, &list, &results, &failed, config)?;
     Ok(EvalReport { list, results, failed, resumed, summary, markdown, summary_config })
+}
+
+/// The scans the learned model trained on, from its provenance (none for FPFH). Its
+/// `training_data` paths are relative to where the training ran: the working directory, as
+/// for the shipped models run from the repository root.
+fn training_scans(descriptor: &DescriptorChoice) -> anyhow::Result<TrainingScans> {
+    let Some(model) = descriptor.model() else { return Ok(TrainingScans::default()) };
+    let file = msreg_model::model_file::read_model_file(model, &candle_core::Device::Cpu)
+        .with_context(|| format!("reading the provenance of {}", model.display()))?;
+    Ok(TrainingScans::from_entries(&file.provenance.training_data, Path::new(".")))
+}
+
+/// With a split, refuses the run if a pair is not held out: a cloud outside the split's
+/// `test` group, or one the model trained on.
+fn check_held_out(
+    pairs: &[&EvalPair],
+    split: Option<&Split>,
+    training: &TrainingScans,
+) -> anyhow::Result<()> {
+    let Some(split) = split else { return Ok(()) };
+    let refused: Vec<String> = pairs
+        .iter()
+        .filter_map(|p| {
+            let why = split.refusal(p).or_else(|| {
+                training.seen(p).then(|| "a cloud is in the model's training data".to_owned())
+            })?;
+            Some(format!("{}/{}: {why}", p.scene, p.pair_id))
+        })
+        .collect();
+    anyhow::ensure!(
+        refused.is_empty(),
+        "{} of {} pairs are not held out under split {} (leave out --split for a transductive \
+         run, whose seen pairs are marked):\n  {}",
+        refused.len(),
+        pairs.len(),
+        split.name,
+        refused.join("\n  ")
+    );
+    Ok(())
 }
 
 fn progress_bar(len: usize, visible: bool) -> indicatif::ProgressBar {
@@ -320,6 +390,17 @@ fn report(
     );
     for (pair, why) in failed {
         notes += &format!("- failed {pair}: {why}\n");
+    }
+    let seen = results.iter().filter(|r| r.seen_in_training).count();
+    if seen > 0 {
+        notes += &format!(
+            "{seen} of {} pairs have a cloud the model trained on: transductive figures, not \
+             held-out ones.\n",
+            results.len()
+        );
+    }
+    if let Some(split) = &config.split {
+        notes += &format!("Every pair is held out under split {}.\n", split.name);
     }
     if results.is_empty() {
         return Ok((
@@ -413,11 +494,12 @@ fn cache_key(
 ) -> String {
     let applied = fragment.t_applied.map(|t| format!("{:?}", matrix_rows(&t))).unwrap_or_default();
     format!(
-        "v1|{}|{:?}|{}|base_voxel_m={:?}|fpfh_factor={:?}|normal_radius_voxels={:?}|normals={:?}|{}",
+        "v1|{}|{:?}|{}|{:?}|base_voxel_m={:?}|fpfh_factor={:?}|normal_radius_voxels={:?}|normals={:?}|{}",
         config.dataset.name(),
         // The whole source: a depth frame's intrinsics and scale change its points.
         fragment.source,
         applied,
+        fragment.edits,
         p.base_voxel_m,
         p.fpfh_voxel_factor,
         p.normal_radius_voxels,
@@ -475,6 +557,15 @@ pub fn evaluate_pair(
 ) -> anyhow::Result<PairResult> {
     let start = Instant::now();
     let p = pipeline_config(config, base_voxel(pair, config, descriptor)?);
+    let perturbed;
+    let pair = if config.perturbations.is_empty() {
+        pair
+    } else {
+        let perturb = PerturbConfig { seed: config.seed, overlap_voxel_m: p.base_voxel_m };
+        perturbed = perturb_pair(pair, &config.perturbations, &perturb)
+            .with_context(|| format!("perturbing with {}", config.perturbation_label()))?;
+        &perturbed
+    };
     let descriptor = descriptor.at_base_voxel(&p)?;
     let src = describe(&pair.src, config, &p, &descriptor)?;
     let tgt = describe(&pair.tgt, config, &p, &descriptor)?;
@@ -570,6 +661,7 @@ pub fn evaluate_pair(
         rr_error,
         times,
         cached_descriptors: src.cached && tgt.cached,
+        seen_in_training: false,
     })
 }
 

@@ -153,6 +153,7 @@ mod tests {
             rr_error: Some(0.01),
             times: StageTimes::default(),
             cached_descriptors: false,
+            seen_in_training: false,
         }
     }
 

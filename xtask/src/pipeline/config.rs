@@ -51,6 +51,11 @@ pub struct PipelineConfig {
     pub min_inliers: usize,
     /// Random points per cloud given to the matcher (the paper's protocol uses 5000).
     pub max_match_points: Option<usize>,
+    /// With [`DescribeAt::BaseGrid`], match only one described point per voxel of this many
+    /// base voxels (`None`: every described point). The descriptor still sees the whole
+    /// base-grid cloud; matching the ~4× fewer points of the FPFH grid costs what FPFH's
+    /// matching costs (the base grid of a 3DMatch fragment matched whole took 2 s).
+    pub match_voxel_factor: Option<f32>,
     /// Whether to run ICP after RANSAC.
     pub refine: bool,
     /// ICP correspondence distance, in base voxels.
@@ -74,6 +79,7 @@ impl PipelineConfig {
             ransac_confidence: 0.999,
             min_inliers: 3,
             max_match_points: None,
+            match_voxel_factor: Some(2.0),
             refine: true,
             icp_distance_voxels: 2.0,
             seed,

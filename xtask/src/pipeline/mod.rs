@@ -17,7 +17,7 @@ use msreg_geometry::ports::{
 };
 use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
 use msreg_geometry::voxel::{VoxelMode, voxelize};
-use msreg_geometry::{MatchedPoints, PointCloud};
+use msreg_geometry::{Descriptors, MatchedPoints, PointCloud};
 use msreg_model::MsSvConvExtractor;
 use msreg_robust::{Fgr, Icp, IcpConfig, Ransac, RansacConfig, Teaser};
 use nalgebra::{Isometry3, Point3};
@@ -131,6 +131,26 @@ pub fn prepare(cloud: &PointCloud, config: &PipelineConfig) -> anyhow::Result<Pr
             config.normals_towards,
         )?,
     })
+}
+
+/// One point of `cloud` per occupied voxel of side `voxel_m` (the first in the cloud's
+/// order), with its descriptor: what the matcher sees of a cloud described at a finer grid.
+///
+/// # Errors
+/// If `cloud` is empty, the voxel is not positive, or `descriptors` has another length.
+pub fn thin_for_matching(
+    cloud: &PointCloud,
+    descriptors: &Descriptors,
+    voxel_m: f32,
+) -> anyhow::Result<(PointCloud, Descriptors)> {
+    anyhow::ensure!(
+        descriptors.len() == cloud.len(),
+        "{} descriptors for {} points",
+        descriptors.len(),
+        cloud.len()
+    );
+    let keep = voxelize(cloud, voxel_m, VoxelMode::Representative)?.representative;
+    Ok((cloud.select(&keep)?, descriptors.select(&keep)?))
 }
 
 /// The stages of one pipeline, any adapters of the ports.
@@ -308,7 +328,21 @@ where
         timings.describe = clock.elapsed().as_secs_f64();
 
         let clock = Instant::now();
-        let correspondences = self.matcher.match_features(&src_d, &tgt_d)?;
+        let thinned = match (config.describe_at, config.match_voxel_factor) {
+            (DescribeAt::BaseGrid, Some(factor)) => {
+                let voxel_m = factor * config.base_voxel_m;
+                Some((
+                    thin_for_matching(src_c, &src_d, voxel_m)?,
+                    thin_for_matching(tgt_c, &tgt_d, voxel_m)?,
+                ))
+            }
+            _ => None,
+        };
+        let ((src_c, src_d), (tgt_c, tgt_d)) = match &thinned {
+            Some(((sc, sd), (tc, td))) => ((sc, sd), (tc, td)),
+            None => ((src_c, &src_d), (tgt_c, &tgt_d)),
+        };
+        let correspondences = self.matcher.match_features(src_d, tgt_d)?;
         let matches = MatchedPoints::from_correspondences(src_c, tgt_c, &correspondences)?;
         timings.match_ = clock.elapsed().as_secs_f64();
         tracing::info!(correspondences = matches.len(), "matched");

@@ -125,11 +125,13 @@ pub fn load(root: &Path, sequences: &[&str], local: bool) -> Result<PairList> {
                     id: p.source.clone(),
                     source: CloudSource::File(src),
                     t_applied: Some(p.misplacement),
+                    edits: Vec::new(),
                 },
                 tgt: Fragment {
                     id: p.target.clone(),
                     source: CloudSource::File(tgt),
                     t_applied: None,
+                    edits: Vec::new(),
                 },
                 t_tgt_from_src: p.misplacement.inverse(),
                 information: None,

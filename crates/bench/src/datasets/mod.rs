@@ -31,6 +31,7 @@ use nalgebra::{Isometry3, Matrix6};
 
 use crate::error::{Error, Result};
 use crate::metrics::SuccessThresholds;
+use crate::perturb::PointEdit;
 
 /// Where a fragment's points come from.
 #[derive(Debug, Clone, PartialEq)]
@@ -62,6 +63,10 @@ pub struct Fragment {
     pub source: CloudSource,
     /// Applied to the points as read (`p_used = T p_file`), when the benchmark says so.
     pub t_applied: Option<Isometry3<f64>>,
+    /// Changes of the points as read, in order and in the file's frame, before `t_applied`
+    /// (the robustness harness's perturbations, [`crate::perturb`]); empty for a dataset's
+    /// own pairs.
+    pub edits: Vec<PointEdit>,
 }
 
 /// One registration problem with its ground truth.
@@ -237,16 +242,21 @@ pub fn load(dataset: Dataset, root: &Path, options: &LoadOptions) -> Result<Pair
     }
 }
 
-/// Reads a fragment's points and applies its [`Fragment::t_applied`].
+/// Reads a fragment's points and applies its [`Fragment::edits`], then its
+/// [`Fragment::t_applied`].
 ///
 /// # Errors
 /// [`Error::Geometry`] if the file cannot be read or parsed; [`Error::Dataset`] for a depth
-/// image that is not 16-bit or has no valid pixel.
+/// image that is not 16-bit or has no valid pixel; [`Error::InvalidInput`] if an edit leaves
+/// no point.
 pub fn load_fragment(fragment: &Fragment) -> Result<PointCloud> {
-    let cloud = match &fragment.source {
+    let mut cloud = match &fragment.source {
         CloudSource::File(path) => read_cloud(path)?,
         CloudSource::Depth(frame) => frame.back_project()?,
     };
+    for edit in &fragment.edits {
+        cloud = edit.apply(&cloud)?;
+    }
     Ok(match &fragment.t_applied {
         Some(t) => cloud.transformed(t),
         None => cloud,

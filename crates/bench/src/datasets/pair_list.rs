@@ -46,6 +46,7 @@ pub fn load(root: &Path, list_path: &Path) -> Result<PairList> {
             id: file_name(path),
             source: CloudSource::File(path.to_path_buf()),
             t_applied: None,
+            edits: Vec::new(),
         };
         list.pairs.push(EvalPair {
             scene: scene.to_owned(),

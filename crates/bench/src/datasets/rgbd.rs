@@ -128,11 +128,13 @@ fn frame_pairs(
                 id: src_id.clone(),
                 source: CloudSource::Depth(src_frame.clone()),
                 t_applied: None,
+                edits: Vec::new(),
             },
             tgt: Fragment {
                 id: tgt_id.clone(),
                 source: CloudSource::Depth(tgt_frame.clone()),
                 t_applied: None,
+                edits: Vec::new(),
             },
             t_tgt_from_src: t_world_from_tgt.inverse() * t_world_from_src,
             information: None,

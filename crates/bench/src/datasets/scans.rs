@@ -130,6 +130,7 @@ pub fn load(root: &Path, options: &LoadOptions) -> Result<PairList> {
                     id: name.to_owned(),
                     source: CloudSource::File(path.to_path_buf()),
                     t_applied: None,
+                    edits: Vec::new(),
                 };
                 list.pairs.push(EvalPair {
                     scene: scene.clone(),

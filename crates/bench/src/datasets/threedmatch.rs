@@ -123,6 +123,7 @@ pub fn load_scene(dir: &Path, scene: &str, layout: &Layout) -> Result<PairList> 
             id: id.to_string(),
             source: CloudSource::File(path.clone()),
             t_applied: None,
+            edits: Vec::new(),
         };
         list.pairs.push(EvalPair {
             scene: scene.to_owned(),

@@ -58,4 +58,8 @@ pub struct PairResult {
     pub times: StageTimes,
     /// Whether both fragments' descriptors came from the cache.
     pub cached_descriptors: bool,
+    /// Whether a cloud of the pair is one the learned model trained on (its provenance):
+    /// a transductive figure, not a held-out one. Absent in results written before the check.
+    #[serde(default)]
+    pub seen_in_training: bool,
 }

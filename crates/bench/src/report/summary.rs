@@ -203,6 +203,7 @@ mod tests {
             rr_error: None,
             times: StageTimes { total_s: rre, ..StageTimes::default() },
             cached_descriptors: false,
+            seen_in_training: false,
         }
     }
 
