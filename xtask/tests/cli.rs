@@ -428,6 +428,21 @@ fn train_writes_a_self_describing_model_and_resumes() {
     assert!(stderr.contains("1 grids given for a 2-head model"), "{stderr}");
     let o = train(&["--config", config.to_str().unwrap(), "--steps", "1", "--grids-m", "0.03"]);
     assert_eq!(o.status.code(), Some(2), "--grids-m needs --init");
+    // A time budget (`udge --minutes`): the run stops by itself, writes its model and exits 0;
+    // the fine-tuned file lists its parent's training data.
+    let budget = ["--init", parent.to_str().unwrap(), "--steps", "1000000", "--minutes"];
+    let o = train(&[&budget[..], &["0.03"]].concat());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{stderr}");
+    assert!(stderr.contains("time budget of 0.03 minutes spent"), "{stderr}");
+    let info =
+        xtask(&["model-info".as_ref(), "--model".as_ref(), out.as_os_str(), "--json".as_ref()]);
+    let report: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    let steps = report["provenance"]["steps"].as_u64().unwrap();
+    assert!((1..1_000_000).contains(&steps), "{report}");
+    assert!(report["provenance"]["training_data"][0].as_str().unwrap().contains("procedural"));
+    let o = train(&[&budget[..], &["0"]].concat());
+    assert_eq!(o.status.code(), Some(2), "a budget of 0 minutes is refused");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

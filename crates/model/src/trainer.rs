@@ -203,6 +203,8 @@ impl Trainer {
         let mut trainer = Self::new(&model_config, config)?;
         load_into_varmap(path, &file, &trainer.varmap)?;
         trainer.provenance.notes.insert("parent_model".into(), path.display().to_string());
+        // What the parent trained on is part of what this model has seen (held-out checks).
+        trainer.provenance.training_data = file.provenance.training_data;
         Ok(trainer)
     }
 
@@ -250,6 +252,11 @@ impl Trainer {
     /// The variables (parameters and buffers).
     pub fn varmap(&self) -> &VarMap {
         &self.varmap
+    }
+
+    /// The record that goes into saved files.
+    pub fn provenance(&self) -> &Provenance {
+        &self.provenance
     }
 
     /// The record that goes into saved files; callers add data and notes.

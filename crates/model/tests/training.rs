@@ -157,6 +157,9 @@ fn save_load_gives_identical_descriptors() {
     assert_eq!(file.provenance.training_data, vec!["synthetic room".to_string()]);
     assert_eq!(file.config, tiny_config());
     assert_eq!(loaded.describe(&cloud).unwrap().as_slice(), direct.as_slice());
+    // A model fine-tuned from this one has seen what it saw (eval's held-out check).
+    let child = Trainer::from_model_file(&path, None, quick_config(1)).unwrap();
+    assert_eq!(child.provenance().training_data, vec!["synthetic room".to_string()]);
 }
 
 #[test]

@@ -129,6 +129,7 @@ pub(crate) fn run(args: &PretrainArgs) -> anyhow::Result<ExitCode> {
         checkpoint: Some(checkpoint),
         checkpoint_every: c.checkpoint_every,
         out: args.out.clone(),
+        minutes: None,
     })
 }
 

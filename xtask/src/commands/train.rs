@@ -80,6 +80,10 @@ pub(crate) struct TrainArgs {
     /// The trained model file.
     #[arg(long)]
     pub(crate) out: PathBuf,
+    /// A time budget, minutes: training stops at the first step after it and writes the
+    /// model as if `--steps` had been reached (the checkpoint resumes it).
+    #[arg(long)]
+    pub(crate) minutes: Option<f64>,
 }
 
 /// The first `len - held_out` pairs of a source: what training sees.
@@ -198,8 +202,14 @@ fn train_on<S: PairSource>(
         format!("{}; then {command}", provenance.created_by)
     };
     provenance.git_revision = git_revision();
-    if provenance.training_data.is_empty() {
-        provenance.training_data = data;
+    // A fine-tuned model carries its parent's training data (Trainer::from_model_file) and
+    // adds this run's; a resumed run already lists it.
+    if !args.resume {
+        for entry in data {
+            if !provenance.training_data.contains(&entry) {
+                provenance.training_data.push(entry);
+            }
+        }
     }
     provenance.notes.insert("threads".into(), rayon::current_num_threads().to_string());
     // Resuming with other pairs would silently make a different run than the one recorded.
@@ -214,6 +224,20 @@ fn train_on<S: PairSource>(
     let stop = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&stop);
     ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))?;
+    let out_of_time = Arc::new(AtomicBool::new(false));
+    if let Some(minutes) = args.minutes {
+        anyhow::ensure!(
+            minutes.is_finite() && minutes > 0.0,
+            "--minutes must be a positive number, got {minutes}"
+        );
+        let (stop, out_of_time) = (Arc::clone(&stop), Arc::clone(&out_of_time));
+        // The trainer checks `stop` between steps; the budget is one more reason to set it.
+        std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_secs_f64(minutes * 60.0));
+            out_of_time.store(true, Ordering::Relaxed);
+            stop.store(true, Ordering::Relaxed);
+        });
+    }
     let bar = indicatif::ProgressBar::new(args.steps);
     bar.set_position(trainer.step());
     if let Ok(style) = indicatif::ProgressStyle::with_template(
@@ -269,7 +293,15 @@ fn train_on<S: PairSource>(
     if let Some(path) = &args.checkpoint {
         trainer.save_checkpoint(path)?;
     }
-    if summary.interrupted {
+    let budget_spent = summary.interrupted && out_of_time.load(Ordering::Relaxed);
+    if budget_spent {
+        eprintln!(
+            "time budget of {} minutes spent at step {}",
+            args.minutes.unwrap_or(0.0),
+            summary.steps
+        );
+    }
+    if summary.interrupted && !budget_spent {
         eprintln!(
             "stopped at step {}; the checkpoint is kept: re-run with --resume to continue",
             summary.steps

@@ -77,6 +77,10 @@ pub(crate) struct UdgeArgs {
     /// Continue the run saved in the checkpoint.
     #[arg(long)]
     resume: bool,
+    /// A time budget, minutes: stop at the first step after it and write the model (the
+    /// checkpoint resumes the run).
+    #[arg(long)]
+    minutes: Option<f64>,
     /// Where back-projected depth frames are written.
     #[arg(long, default_value = "target/udge/frames")]
     frames_dir: PathBuf,
@@ -107,6 +111,7 @@ pub(crate) fn run(args: &UdgeArgs) -> anyhow::Result<ExitCode> {
         checkpoint: Some(checkpoint),
         checkpoint_every: args.checkpoint_every,
         out: args.out.clone(),
+        minutes: args.minutes,
     })
 }
 

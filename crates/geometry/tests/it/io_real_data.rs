@@ -13,6 +13,17 @@ use msreg_geometry::transform::rotation_error_deg;
 
 use msreg_tests::shared_data;
 
+/// Organized depth-sensor clouds (640 × 480, PCD `binary_compressed`) whose invalid pixels
+/// are NaN: path under `shared/data`, points the header declares, points a reader drops.
+const ORGANIZED: &[(&str, usize, usize)] = &[
+    ("kinect/grabber_sequence/frame_20121214T142255.814212.pcd", 307_200, 35_625),
+    ("kinect/grabber_sequence/frame_20121214T142256.068683.pcd", 307_200, 35_805),
+    ("kinect/grabber_sequence/frame_20121214T142256.332395.pcd", 307_200, 35_872),
+    ("kinect/milk_cartoon_all_small_clorox.pcd", 307_200, 65_793),
+    ("kinect/office1.pcd", 307_200, 52_744),
+    ("kinect/table_scene_mug_stereo_textured.pcd", 307_200, 97_920),
+];
+
 /// Point clouds: path under `shared/data`, points its header (or line count) declares.
 const CLOUDS: &[(&str, usize)] = &[
     ("3dmatch/7-scenes-redkitchen/cloud_bin_0.ply", 258342),
@@ -150,9 +161,25 @@ fn the_tables_cover_every_cloud_and_mesh_file() {
     let listed: BTreeSet<String> = CLOUDS
         .iter()
         .map(|(p, _)| (*p).to_owned())
+        .chain(ORGANIZED.iter().map(|(p, _, _)| (*p).to_owned()))
         .chain(MESHES.iter().map(|(p, _, _)| (*p).to_owned()))
         .collect();
     assert_eq!(found, listed);
+}
+
+#[test]
+fn organized_clouds_drop_exactly_their_invalid_pixels() {
+    let Some(data) = shared_data() else { return };
+    for &(rel, declared, invalid) in ORGANIZED {
+        let (cloud, report) =
+            read_cloud_with_report(&data.join(rel)).unwrap_or_else(|e| panic!("{rel}: {e}"));
+        assert_eq!(cloud.len() + report.dropped_non_finite, declared, "{rel}");
+        assert_eq!(report.dropped_non_finite, invalid, "{rel}");
+        assert!(cloud.positions().iter().all(|p| p.iter().all(|v| v.is_finite())), "{rel}");
+        // A Kinect sees 0.5 to ~10 m in front of it (the sensor frame looks along +z).
+        let z_ok = cloud.positions().iter().filter(|p| p.z > 0.3 && p.z < 12.0).count();
+        assert!(z_ok * 100 >= cloud.len() * 99, "{rel}: {z_ok} of {} in front", cloud.len());
+    }
 }
 
 #[test]
