@@ -24,6 +24,7 @@ fn every_config_file_loads() {
             "3dmatch",
             "3dmatch-supervised",
             "eth",
+            "general-indoor",
             "modelnet",
             "tum",
             "turntable",
@@ -41,6 +42,8 @@ fn every_config_file_loads() {
         } else if name == "turntable-fine-views" {
             let fine = UdgeConfig::load(&dir.join("turntable-fine.toml")).unwrap();
             assert_views_is_fine_behind_a_turned_scanner(UdgeConfig::load(&path).unwrap(), fine);
+        } else if name == "general-indoor" {
+            assert_general_is_3dmatch_with_density_and_full_turns(UdgeConfig::load(&path).unwrap());
         } else if let Some(preset) = Preset::from_name(name) {
             let loaded = UdgeConfig::load(&path).unwrap();
             assert_eq!(loaded, UdgeConfig::preset(preset).unwrap(), "{name}");
@@ -53,6 +56,35 @@ fn every_config_file_loads() {
             );
         }
     }
+}
+
+/// The general model's pairs are the 3DMatch preset with a density lottery put before the
+/// rotation (two of its four draws thin, two leave the cloud as it is) and full turns.
+fn assert_general_is_3dmatch_with_density_and_full_turns(mut general: UdgeConfig) {
+    assert_eq!(general.name, "general-indoor");
+    let at = general
+        .augment
+        .iter()
+        .position(|s| matches!(s, TransformSpec::Lottery { .. }))
+        .expect("a density lottery");
+    let TransformSpec::Lottery { options } = general.augment.remove(at) else { unreachable!() };
+    let thinning: Vec<bool> = options
+        .iter()
+        .map(|o| match o {
+            TransformSpec::PeriodicSampling { prop, .. } => *prop != Scalar::Fixed(1.0),
+            other => panic!("the lottery holds periodic sampling only, got {other:?}"),
+        })
+        .collect();
+    assert_eq!(thinning, [true, true, false, false]);
+    match &mut general.augment[at] {
+        TransformSpec::RandomRotation { max_angle_deg } => {
+            assert_eq!(*max_angle_deg, [360.0; 3]);
+            *max_angle_deg = [180.0; 3];
+        }
+        other => panic!("the rotation follows the lottery, got {other:?}"),
+    }
+    general.name = "3dmatch".into();
+    assert_eq!(general, UdgeConfig::preset(Preset::ThreeDMatch).unwrap(), "nothing else differs");
 }
 
 /// The turntable pairs are the ModelNet preset with the augmentation's rotation narrowed to
