@@ -119,6 +119,7 @@ pub(crate) fn run(args: &PretrainArgs) -> anyhow::Result<ExitCode> {
         preset: PresetArg::Modelnet,
         pairs_config: None,
         shapes: c.shapes,
+        simulated_rooms: 0,
         steps: args.steps.unwrap_or(c.steps),
         batch: c.batch,
         lr: c.lr,

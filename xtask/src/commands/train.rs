@@ -13,7 +13,8 @@ use msreg_model::ModelConfig;
 use msreg_model::trainer::{TrainConfig, TrainEvent, Trainer};
 use msreg_udge::presets::UdgeConfig;
 use msreg_udge::sources::{
-    ScanOptions, SensorPosition, ShapeOptions, SyntheticShapes, UnlabelledScans,
+    Concat, ScanOptions, SensorPosition, ShapeOptions, SimulatedOptions, SimulatedScans,
+    SupervisedConfig, SyntheticShapes, UnlabelledScans,
 };
 
 use super::PresetArg;
@@ -46,6 +47,11 @@ pub(crate) struct TrainArgs {
     /// preset's pair generation; the preset still decides how scans are rescaled.
     #[arg(long)]
     pub(crate) pairs_config: Option<PathBuf>,
+    /// With `--scans`: as many procedural rooms again, each pair two simulated depth scans of
+    /// one room from viewpoints drawn per pair, with exact positives (the pair rules of
+    /// configs/udge/3dmatch-supervised.toml), trained on before the scans' pairs.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) simulated_rooms: usize,
     /// Procedural shapes (with `--preset modelnet` and no `--scans`).
     #[arg(long, default_value_t = 500)]
     pub(crate) shapes: usize,
@@ -110,6 +116,10 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
     };
     let pairs = udge.name.clone();
     let mut data = Vec::new();
+    anyhow::ensure!(
+        args.simulated_rooms == 0 || !args.scans.is_empty(),
+        "--simulated-rooms adds rooms to the pairs of --scans: give --scans too"
+    );
     if args.scans.is_empty() {
         let options = ShapeOptions {
             points_per_shape: 10_000,
@@ -132,7 +142,14 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
             data.push(path.display().to_string());
         }
         let source = UnlabelledScans::from_files(files, udge, scan_options(args))?;
-        train_on(&source, args, data, &pairs)
+        if args.simulated_rooms == 0 {
+            return train_on(&source, args, data, &pairs);
+        }
+        let rooms = SimulatedOptions::kinect(args.simulated_rooms, args.seed);
+        data.insert(0, format!("{} simulated rooms (seed {})", args.simulated_rooms, args.seed));
+        let simulated = SimulatedScans::new(SupervisedConfig::three_dmatch()?, rooms)?;
+        let pairs = format!("{pairs} + simulated-rooms");
+        train_on(&Concat { first: simulated, second: source }, args, data, &pairs)
     }
 }
 

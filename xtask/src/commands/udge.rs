@@ -77,6 +77,10 @@ pub(crate) struct UdgeArgs {
     /// Continue the run saved in the checkpoint.
     #[arg(long)]
     resume: bool,
+    /// As many procedural rooms again, each pair two simulated depth scans of one room with
+    /// exact positives, trained on beside the scans.
+    #[arg(long, default_value_t = 0)]
+    simulated_rooms: usize,
     /// A time budget, minutes: stop at the first step after it and write the model (the
     /// checkpoint resumes the run).
     #[arg(long)]
@@ -101,6 +105,7 @@ pub(crate) fn run(args: &UdgeArgs) -> anyhow::Result<ExitCode> {
         preset: args.preset,
         pairs_config: args.pairs_config.clone(),
         shapes: 0,
+        simulated_rooms: args.simulated_rooms,
         steps: args.steps,
         batch: args.batch,
         lr: args.lr,

@@ -1,9 +1,12 @@
 //! The training pair sources behind [`msreg_geometry::ports::PairSource`]: UDGE pairs from a
 //! user's unlabelled scans ([`UnlabelledScans`]), ModelNet-like pre-training shapes
-//! ([`SyntheticShapes`]) and supervised 3DMatch-style pairs ([`SupervisedPairs`]).
+//! ([`SyntheticShapes`]), supervised 3DMatch-style pairs ([`SupervisedPairs`]), pairs of
+//! simulated depth scans of procedural rooms ([`SimulatedScans`]), and the concatenation of
+//! sources ([`Concat`]).
 
 mod cache;
 mod procedural;
+mod simulated;
 mod supervised;
 mod synthetic;
 mod unlabelled;
@@ -14,6 +17,7 @@ use rand::SeedableRng as _;
 use rand_chacha::ChaCha8Rng;
 
 pub use procedural::procedural_shape;
+pub use simulated::{SimulatedOptions, SimulatedScans};
 pub use supervised::{SupervisedConfig, SupervisedPairs, SupervisedSample};
 pub use synthetic::{ModelNetClasses, ModelNetSplit, ShapeKind, ShapeOptions, SyntheticShapes};
 pub use unlabelled::{ScanOptions, SensorPosition, UnlabelledScans};
@@ -79,6 +83,33 @@ pub fn pair_rng(seed: u64, index: usize) -> ChaCha8Rng {
 }
 
 /// `Err(IndexOutOfRange)` unless `index < len`.
+/// The pairs of `first`, then those of `second`: e.g. simulated scans before a user's scans,
+/// so that validation, which takes the last pairs, stays on the real scans.
+#[derive(Debug)]
+pub struct Concat<A, B> {
+    /// The first pairs.
+    pub first: A,
+    /// The pairs after them.
+    pub second: B,
+}
+
+impl<A, B> msreg_geometry::ports::PairSource for Concat<A, B>
+where
+    A: msreg_geometry::ports::PairSource<Error = Error>,
+    B: msreg_geometry::ports::PairSource<Error = Error>,
+{
+    type Error = Error;
+
+    fn len(&self) -> usize {
+        self.first.len() + self.second.len()
+    }
+
+    fn pair(&self, index: usize, seed: u64) -> Result<msreg_geometry::ports::TrainingPair> {
+        let n = self.first.len();
+        if index < n { self.first.pair(index, seed) } else { self.second.pair(index - n, seed) }
+    }
+}
+
 fn check_index(index: usize, len: usize) -> Result<()> {
     if index < len { Ok(()) } else { Err(Error::IndexOutOfRange { index, len }) }
 }

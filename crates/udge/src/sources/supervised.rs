@@ -61,7 +61,7 @@ impl SupervisedConfig {
         Ok(config)
     }
 
-    fn build(&self) -> Result<(Option<GridSampling>, Compose)> {
+    pub(crate) fn build(&self) -> Result<(Option<GridSampling>, Compose)> {
         check("max_dist_overlap_m", f64::from(self.max_dist_overlap_m), ValidRange::POSITIVE)?;
         if !(0.0..1.0).contains(&self.min_overlap_ratio) {
             return Err(invalid("min_overlap_ratio", self.min_overlap_ratio, "must be in [0, 1)"));
@@ -200,37 +200,20 @@ impl SupervisedPairs {
             });
         }
         let mut rng = pair_rng(seed, index);
-        let (src, tgt, found, overlap) =
-            (prepared.src.clone(), prepared.tgt.clone(), &prepared.positives, prepared.overlap);
-        let (n_src, n_tgt) = (src.len(), tgt.len());
-        let s = self.augment.apply(src, &mut rng)?;
-        let t = self.augment.apply(tgt, &mut rng)?;
-        let (rows_s, rows_t) = (s.rows_by_id(n_src), t.rows_by_id(n_tgt));
-        let mut positives: Vec<Correspondence> = found
-            .iter()
-            .filter_map(|c| {
-                let (a, b) = (rows_s[c.src as usize], rows_t[c.tgt as usize]);
-                (a != u32::MAX && b != u32::MAX).then_some(Correspondence { src: a, tgt: b })
-            })
-            .collect();
-        if positives.len() > self.config.max_pairs {
-            positives.shuffle(&mut rng);
-            positives.truncate(self.config.max_pairs);
-        }
-        let (a_s, a_t) = (*s.t_cloud_from_base(), *t.t_cloud_from_base());
-        let relative = a_t
-            * item.t_tgt_from_src.to_homogeneous()
-            * a_s.try_inverse().unwrap_or_else(Matrix4::identity);
+        let (pair, t_src_from_fragment, t_tgt_from_fragment) = augment_posed_pair(
+            prepared.src.clone(),
+            prepared.tgt.clone(),
+            &prepared.positives,
+            &item.t_tgt_from_src,
+            &self.augment,
+            self.config.max_pairs,
+            &mut rng,
+        )?;
         Ok(SupervisedSample {
-            pair: TrainingPair {
-                src: s.into_parts().0,
-                tgt: t.into_parts().0,
-                positives,
-                t_tgt_from_src: rigid(&relative),
-            },
-            overlap,
-            t_src_from_fragment: a_s,
-            t_tgt_from_fragment: a_t,
+            pair,
+            overlap: prepared.overlap,
+            t_src_from_fragment,
+            t_tgt_from_fragment,
             t_fragments: item.t_tgt_from_src,
         })
     }
@@ -272,8 +255,48 @@ fn fragment_path(scene: &Path, k: usize) -> PathBuf {
     scene.join(format!("cloud_bin_{k}.ply"))
 }
 
+/// Augments each side of a posed pair independently and carries the positives `found`
+/// (indices of `src` / `tgt`) through by id, keeping at most `max_pairs` of them. Returns the
+/// pair (its `t_tgt_from_src` set when both augmentations were rigid) and each side's affine
+/// map from its input frame.
+pub(crate) fn augment_posed_pair(
+    src: TrackedCloud,
+    tgt: TrackedCloud,
+    found: &[Correspondence],
+    t_tgt_from_src: &Isometry3<f64>,
+    augment: &Compose,
+    max_pairs: usize,
+    rng: &mut rand_chacha::ChaCha8Rng,
+) -> Result<(TrainingPair, Matrix4<f64>, Matrix4<f64>)> {
+    let (n_src, n_tgt) = (src.len(), tgt.len());
+    let s = augment.apply(src, rng)?;
+    let t = augment.apply(tgt, rng)?;
+    let (rows_s, rows_t) = (s.rows_by_id(n_src), t.rows_by_id(n_tgt));
+    let mut positives: Vec<Correspondence> = found
+        .iter()
+        .filter_map(|c| {
+            let (a, b) = (rows_s[c.src as usize], rows_t[c.tgt as usize]);
+            (a != u32::MAX && b != u32::MAX).then_some(Correspondence { src: a, tgt: b })
+        })
+        .collect();
+    if positives.len() > max_pairs {
+        positives.shuffle(rng);
+        positives.truncate(max_pairs);
+    }
+    let (a_s, a_t) = (*s.t_cloud_from_base(), *t.t_cloud_from_base());
+    let relative =
+        a_t * t_tgt_from_src.to_homogeneous() * a_s.try_inverse().unwrap_or_else(Matrix4::identity);
+    let pair = TrainingPair {
+        src: s.into_parts().0,
+        tgt: t.into_parts().0,
+        positives,
+        t_tgt_from_src: rigid(&relative),
+    };
+    Ok((pair, a_s, a_t))
+}
+
 /// For every source point, its nearest target point within `max_m` after mapping by `t`.
-fn aligned_positives(
+pub(crate) fn aligned_positives(
     src: &PointCloud,
     tgt: &PointCloud,
     t: &Isometry3<f64>,

@@ -1,0 +1,269 @@
+//! Supervised pairs from simulated scans (issue #20): two views of a procedural room by the
+//! simulated depth camera (`msreg_geometry::synthetic`), from viewpoints drawn per pair, so
+//! that the pairs hold what UDGE crops of one scan do not — two sensors' sampling of one
+//! surface, partial views, occlusion, density falling with range and incidence, range
+//! noise — with positives exact under the known relative pose.
+//!
+//! Pair `index` is always room `scene_seed + index`; its viewpoints, sensor noise and
+//! augmentation come from the pair's seed, so each epoch sees the room from new places.
+
+use msreg_geometry::ports::{PairSource, TrainingPair};
+use msreg_geometry::synthetic::{DepthCamera, IndoorScene, look_at};
+use nalgebra::{Isometry3, Point3, Vector3};
+use rand::Rng as _;
+use rand_chacha::ChaCha8Rng;
+
+use super::supervised::{aligned_positives, augment_posed_pair};
+use super::{SupervisedConfig, check_index, pair_rng};
+use crate::error::{Error, Result, invalid};
+use crate::tracked::TrackedCloud;
+use crate::transforms::{Compose, GridSampling, Transform as _};
+
+/// What [`SimulatedScans`] scans and from where.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimulatedOptions {
+    /// Distinct rooms (the source's length).
+    pub scenes: usize,
+    /// Room `i` is `IndoorScene::random(scene_seed + i)`.
+    pub scene_seed: u64,
+    /// The sensor of both views.
+    pub camera: DepthCamera,
+    /// Largest distance between the two viewpoints, metres.
+    pub max_baseline_m: f64,
+    /// Views drawn per pair before a pair that overlaps too little is an error.
+    pub max_attempts: usize,
+}
+
+impl SimulatedOptions {
+    /// `scenes` rooms seen by a Kinect-like camera from viewpoints up to 1.5 m apart.
+    pub fn kinect(scenes: usize, scene_seed: u64) -> Self {
+        Self {
+            scenes,
+            scene_seed,
+            camera: DepthCamera::kinect_like(),
+            max_baseline_m: 1.5,
+            max_attempts: 20,
+        }
+    }
+}
+
+/// Pairs of simulated depth scans with exact positives, behind [`PairSource`].
+#[derive(Debug)]
+pub struct SimulatedScans {
+    config: SupervisedConfig,
+    options: SimulatedOptions,
+    pre_grid: Option<GridSampling>,
+    augment: Compose,
+}
+
+impl SimulatedScans {
+    /// A source of `options.scenes` rooms, pairs made as `config` says (pre-grid, positive
+    /// distance, minimum overlap, positives kept, augmentation: the schema of
+    /// `configs/udge/3dmatch-supervised.toml`).
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] for a bad configuration, no scene, a non-positive baseline or
+    /// no attempt.
+    pub fn new(config: SupervisedConfig, options: SimulatedOptions) -> Result<Self> {
+        let (pre_grid, augment) = config.build()?;
+        if options.scenes == 0 {
+            return Err(invalid("scenes", 0, "must be at least 1"));
+        }
+        if !(options.max_baseline_m.is_finite() && options.max_baseline_m > 0.0) {
+            return Err(invalid("max_baseline_m", options.max_baseline_m, "must be positive"));
+        }
+        if options.max_attempts == 0 {
+            return Err(invalid("max_attempts", 0, "must be at least 1"));
+        }
+        Ok(Self { config, options, pre_grid, augment })
+    }
+
+    /// Two viewpoints of `scene` looking at one focus: the first anywhere in the room's
+    /// middle at standing height, the second within the baseline of it, each looking at the
+    /// focus moved by up to 0.4 m.
+    fn views(&self, scene: &IndoorScene, rng: &mut ChaCha8Rng) -> (Isometry3<f64>, Isometry3<f64>) {
+        let room = scene.room_size_m;
+        let inside = |rng: &mut ChaCha8Rng, lo: f64, hi: f64| {
+            Point3::new(
+                rng.random_range(lo * room.x..hi * room.x),
+                rng.random_range(lo * room.y..hi * room.y),
+                rng.random_range(1.0..2.0),
+            )
+        };
+        let focus = Point3::new(
+            rng.random_range(0.3 * room.x..0.7 * room.x),
+            rng.random_range(0.3 * room.y..0.7 * room.y),
+            rng.random_range(0.3..1.2),
+        );
+        let eye_a = inside(rng, 0.1, 0.9);
+        let step = Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), 0.0);
+        let step = step.try_normalize(1e-9).unwrap_or_else(Vector3::x)
+            * rng.random_range(0.0..self.options.max_baseline_m);
+        let eye_b = Point3::new(
+            (eye_a.x + step.x).clamp(0.1 * room.x, 0.9 * room.x),
+            (eye_a.y + step.y).clamp(0.1 * room.y, 0.9 * room.y),
+            rng.random_range(1.0..2.0),
+        );
+        let jitter = |rng: &mut ChaCha8Rng| {
+            focus + Vector3::new(rng.random_range(-0.4..0.4), rng.random_range(-0.4..0.4), 0.0)
+        };
+        let target_a = jitter(rng);
+        let target_b = jitter(rng);
+        (look_at(eye_a, target_a), look_at(eye_b, target_b))
+    }
+
+    /// Pair `index` under `seed`: the two scans (source = the first view) after the pre-grid
+    /// and the augmentation, and their positives.
+    ///
+    /// # Errors
+    /// [`Error::IndexOutOfRange`]; [`Error::InsufficientOverlap`] when no drawn pair of views
+    /// overlaps more than the configuration's minimum; scan and transform errors.
+    pub fn sample(&self, index: usize, seed: u64) -> Result<TrainingPair> {
+        check_index(index, self.options.scenes)?;
+        let scene = IndoorScene::random(self.options.scene_seed.wrapping_add(index as u64));
+        let mut rng = pair_rng(seed, index);
+        let mut best_overlap = 0.0f64;
+        for _ in 0..self.options.max_attempts {
+            let (t_world_from_a, t_world_from_b) = self.views(&scene, &mut rng);
+            let noise_seed: u64 = rng.random();
+            let scan = |t: &Isometry3<f64>, salt: u64| -> Result<TrackedCloud> {
+                let cloud = self.options.camera.scan(&scene, t, noise_seed ^ salt)?;
+                let cloud = TrackedCloud::new(cloud)?;
+                let gridded = match &self.pre_grid {
+                    Some(g) => g.apply(cloud, &mut rng_for_grid())?,
+                    None => cloud,
+                };
+                TrackedCloud::new(gridded.into_parts().0)
+            };
+            let (src, tgt) = match (scan(&t_world_from_a, 0xa), scan(&t_world_from_b, 0xb)) {
+                (Ok(s), Ok(t)) => (s, t),
+                // A view into a wall from too close sees nothing in range: draw again.
+                _ => continue,
+            };
+            let t_tgt_from_src = t_world_from_b.inverse() * t_world_from_a;
+            let positives = aligned_positives(
+                src.cloud(),
+                tgt.cloud(),
+                &t_tgt_from_src,
+                self.config.max_dist_overlap_m,
+            )?;
+            let overlap = positives.len() as f64 / src.len() as f64;
+            best_overlap = best_overlap.max(overlap);
+            if overlap <= self.config.min_overlap_ratio {
+                continue;
+            }
+            let (pair, _, _) = augment_posed_pair(
+                src,
+                tgt,
+                &positives,
+                &t_tgt_from_src,
+                &self.augment,
+                self.config.max_pairs,
+                &mut rng,
+            )?;
+            return Ok(pair);
+        }
+        Err(Error::InsufficientOverlap {
+            pair: format!("simulated room {index}"),
+            overlap: best_overlap,
+            min: self.config.min_overlap_ratio,
+        })
+    }
+}
+
+/// The pre-grid's RNG: mean mode draws nothing, and a fixed stream keeps the grid
+/// independent of the pair's seed.
+fn rng_for_grid() -> ChaCha8Rng {
+    use rand::SeedableRng as _;
+    ChaCha8Rng::seed_from_u64(0)
+}
+
+impl PairSource for SimulatedScans {
+    type Error = Error;
+
+    fn len(&self) -> usize {
+        self.options.scenes
+    }
+
+    fn pair(&self, index: usize, seed: u64) -> Result<TrainingPair> {
+        self.sample(index, seed)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use msreg_geometry::neighbors::KdTree3;
+
+    use super::*;
+
+    /// The supervised preset's pair rules with a rigid augmentation only, so that the pair's
+    /// pose survives and the positives can be checked against it.
+    fn rigid_config() -> SupervisedConfig {
+        let mut config = SupervisedConfig::three_dmatch().unwrap();
+        config.augment = vec![crate::presets::TransformSpec::RandomRotation {
+            max_angle_deg: [180.0, 180.0, 180.0],
+        }];
+        config
+    }
+
+    fn small_camera(scenes: usize) -> SimulatedOptions {
+        let mut options = SimulatedOptions::kinect(scenes, 11);
+        options.camera.resolution = [160, 120];
+        options
+    }
+
+    #[test]
+    fn positives_are_exact_under_the_known_pose() {
+        let source = SimulatedScans::new(rigid_config(), small_camera(3)).unwrap();
+        assert_eq!(source.len(), 3);
+        for index in 0..3 {
+            let pair = source.pair(index, 5).unwrap();
+            let t = pair.t_tgt_from_src.expect("a rigid augmentation keeps the pose");
+            assert!(pair.positives.len() > 200, "{} positives", pair.positives.len());
+            let max_m = f64::from(source.config.max_dist_overlap_m);
+            for c in &pair.positives {
+                let s = pair.src.position_f64(c.src as usize);
+                let d = (t * s - pair.tgt.position_f64(c.tgt as usize)).norm();
+                assert!(d <= max_m + 1e-4, "positive {c:?} is {d} m apart");
+            }
+            // Two views, not one scan twice: the source's points are not the target's moved.
+            let tree = KdTree3::new(pair.tgt.positions()).unwrap();
+            let moved = pair.src.transformed(&t);
+            let coincide = moved
+                .positions()
+                .iter()
+                .filter(|p| tree.nearest(p).distance_sq < 1e-6 * 1e-6)
+                .count();
+            assert!(coincide * 100 < moved.len(), "{coincide} of {} coincide", moved.len());
+        }
+    }
+
+    #[test]
+    fn pairs_are_seeded_and_new_seeds_move_the_views() {
+        let source = SimulatedScans::new(rigid_config(), small_camera(2)).unwrap();
+        let a = source.pair(1, 9).unwrap();
+        assert_eq!(a, source.pair(1, 9).unwrap());
+        let b = source.pair(1, 10).unwrap();
+        assert_ne!(a.t_tgt_from_src, b.t_tgt_from_src);
+        assert!(source.pair(2, 9).is_err(), "index out of range");
+    }
+
+    #[test]
+    fn bad_options_are_errors() {
+        let bad = |f: fn(&mut SimulatedOptions)| {
+            let mut o = small_camera(1);
+            f(&mut o);
+            SimulatedScans::new(rigid_config(), o).is_err()
+        };
+        assert!(bad(|o| o.scenes = 0));
+        assert!(bad(|o| o.max_baseline_m = 0.0));
+        assert!(bad(|o| o.max_baseline_m = f64::NAN));
+        assert!(bad(|o| o.max_attempts = 0));
+        let mut never = rigid_config();
+        never.min_overlap_ratio = 0.999;
+        let mut once = small_camera(1);
+        once.max_attempts = 2;
+        let err = SimulatedScans::new(never, once).unwrap().pair(0, 0).unwrap_err();
+        assert!(matches!(err, Error::InsufficientOverlap { .. }), "{err}");
+    }
+}
