@@ -218,7 +218,7 @@ mod tests {
         assert_eq!(source.len(), 3);
         for index in 0..3 {
             let pair = source.pair(index, 5).unwrap();
-            let t = pair.t_tgt_from_src.expect("a rigid augmentation keeps the pose");
+            let t = pair.t_tgt_from_src.unwrap(); // a rigid augmentation keeps the pose
             assert!(pair.positives.len() > 200, "{} positives", pair.positives.len());
             let max_m = f64::from(source.config.max_dist_overlap_m);
             for c in &pair.positives {

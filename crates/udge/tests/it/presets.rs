@@ -62,11 +62,8 @@ fn every_config_file_loads() {
 /// rotation (two of its four draws thin, two leave the cloud as it is) and full turns.
 fn assert_general_is_3dmatch_with_density_and_full_turns(mut general: UdgeConfig) {
     assert_eq!(general.name, "general-indoor");
-    let at = general
-        .augment
-        .iter()
-        .position(|s| matches!(s, TransformSpec::Lottery { .. }))
-        .expect("a density lottery");
+    let at =
+        general.augment.iter().position(|s| matches!(s, TransformSpec::Lottery { .. })).unwrap();
     let TransformSpec::Lottery { options } = general.augment.remove(at) else { unreachable!() };
     let thinning: Vec<bool> = options
         .iter()
