@@ -65,7 +65,12 @@ fn eval_on_a_two_pair_fixture_checks_every_number() {
     let scene = root.join("synthetic-rooms");
     let (gt_a, gt_b, sigma) = write_fixture(&scene);
     let out = root.join("out");
-    let config = EvalConfig::paper(Dataset::ThreeDMatch, &scene, EstimatorChoice::Ransac, &out);
+    let mut config = EvalConfig::paper(Dataset::ThreeDMatch, &scene, EstimatorChoice::Ransac, &out);
+    // The fixture's scans are stored in their sensor frames, where normals towards the
+    // origin face the sensor exactly; the frame-independent default misorients 3–26 % of
+    // them on these synthetic rooms and RANSAC misses some pairs without ICP (MODELS.md,
+    // RESULTS.md "FPFH's normal orientation"). This test checks the engine's numbers.
+    config.normals_towards = xtask::pipeline::NormalsTowards::Origin;
     let report = run(&config).unwrap();
     assert!(report.failed.is_empty(), "{:?}", report.failed);
     assert_eq!((report.results.len(), report.resumed), (2, 0));

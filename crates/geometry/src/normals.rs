@@ -16,6 +16,15 @@ pub enum NormalOrientation {
     /// with the cloud, so two scans related by any rigid motion get consistently oriented
     /// normals: the default for registration.
     TowardsCentroid,
+    /// Orientations propagated over the surface (a minimum spanning tree of the k-nearest
+    /// neighbour graph, Hoppe et al. 1992) so that neighbours agree, then each connected part
+    /// turned so that most of its normals face the centroid. Frame-independent like
+    /// [`NormalOrientation::TowardsCentroid`], without its flips where a surface runs past
+    /// the centroid's direction (a wall beside a table top, a scan that wraps around).
+    Consistent {
+        /// Neighbours per point in the propagation graph.
+        neighbors: usize,
+    },
 }
 
 /// Parameters of [`estimate_normals`]: the neighbourhood is the `max_neighbors` nearest points
@@ -73,10 +82,10 @@ pub fn estimate_normals(
     let centroid = cloud.centroid().map(|c| c.cast::<f32>()).unwrap_or_else(Point3::origin);
     let viewpoint = match config.orientation {
         NormalOrientation::TowardsViewpoint(v) => v,
-        NormalOrientation::TowardsCentroid => centroid,
+        NormalOrientation::TowardsCentroid | NormalOrientation::Consistent { .. } => centroid,
     };
     let positions = cloud.positions();
-    Ok(positions
+    let mut normals: Vec<Vector3<f32>> = positions
         .par_iter()
         .map(|p| {
             let neighbors = tree.nearest_k_within(p, config.max_neighbors, config.radius_m);
@@ -87,7 +96,94 @@ pub fn estimate_normals(
             };
             if n.dot(&(viewpoint - p)) < 0.0 { -n } else { n }
         })
-        .collect())
+        .collect();
+    if let NormalOrientation::Consistent { neighbors } = config.orientation {
+        orient_consistently(positions, &mut normals, tree, neighbors, centroid)?;
+    }
+    Ok(normals)
+}
+
+/// [`NormalOrientation::Consistent`]: Prim's minimum spanning tree of the graph joining each
+/// point to its `k` nearest neighbours, edge weight `1 − |nᵢ · nⱼ|` (nearly parallel normals
+/// first), each point flipped to agree with the tree neighbour it is reached from; then each
+/// tree (a connected part) flipped as a whole if its normals face away from `centroid` on
+/// average (weighted by the cosine).
+fn orient_consistently(
+    positions: &[Point3<f32>],
+    normals: &mut [Vector3<f32>],
+    tree: &KdTree3,
+    k: usize,
+    centroid: Point3<f32>,
+) -> Result<()> {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+
+    if k == 0 {
+        return Err(Error::InvalidParameter {
+            op: "estimate_normals",
+            name: "Consistent::neighbors",
+            value: "0".into(),
+            reason: "must be positive",
+        });
+    }
+    let graph: Vec<Vec<u32>> = positions
+        .par_iter()
+        .enumerate()
+        .map(|(i, p)| {
+            tree.nearest_k(p, k + 1)
+                .into_iter()
+                .map(|n| n.index)
+                .filter(|&j| j as usize != i)
+                .collect()
+        })
+        .collect();
+    // Weights lie in [0, 1]: their bit patterns order like the values.
+    let weight =
+        |n: &[Vector3<f32>], i: usize, j: usize| (1.0 - n[i].dot(&n[j]).abs()).max(0.0).to_bits();
+    let mut reached = vec![false; positions.len()];
+    let mut heap = BinaryHeap::new();
+    for root in 0..positions.len() {
+        if reached[root] {
+            continue;
+        }
+        reached[root] = true;
+        let mut part = vec![root];
+        heap.extend(
+            graph[root]
+                .iter()
+                .map(|&j| Reverse((weight(normals, root, j as usize), root as u32, j))),
+        );
+        while let Some(Reverse((_, from, to))) = heap.pop() {
+            let (from, to) = (from as usize, to as usize);
+            if reached[to] {
+                continue;
+            }
+            reached[to] = true;
+            if normals[to].dot(&normals[from]) < 0.0 {
+                normals[to] = -normals[to];
+            }
+            part.push(to);
+            for &j in &graph[to] {
+                if !reached[j as usize] {
+                    heap.push(Reverse((weight(normals, to, j as usize), to as u32, j)));
+                }
+            }
+        }
+        let facing: f32 = part
+            .iter()
+            .map(|&i| {
+                let d = centroid - positions[i];
+                let len = d.norm();
+                if len > 0.0 { normals[i].dot(&d) / len } else { 0.0 }
+            })
+            .sum();
+        if facing < 0.0 {
+            for &i in &part {
+                normals[i] = -normals[i];
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The eigenvector of the smallest eigenvalue of the neighbourhood covariance.
@@ -171,6 +267,75 @@ mod tests {
         for (p, n) in c.positions().iter().zip(&normals) {
             assert!(n.dot(&(-p.coords)) > 0.99);
         }
+    }
+
+    /// A floor, a step up (its riser) and a platform, as a sensor above the floor sees them:
+    /// the centroid lies below the platform, so towards it the platform's normals point down,
+    /// against the floor's; propagated over the surface they all point up (and the riser's
+    /// towards the floor side).
+    #[test]
+    fn consistent_normals_agree_across_a_surface_and_move_with_the_cloud() {
+        let mut pts = Vec::new();
+        for i in 0..60 {
+            for j in 0..60 {
+                pts.push(Point3::new(i as f32 * 0.05, j as f32 * 0.05, 0.0)); // floor
+            }
+        }
+        for i in 0..30 {
+            for j in 0..60 {
+                let (a, b) = (i as f32 * 0.05, j as f32 * 0.05);
+                pts.push(Point3::new(3.0, b, a + 0.025)); // riser
+                pts.push(Point3::new(3.025 + a, b, 1.5)); // platform
+            }
+        }
+        let cloud = PointCloud::new(pts);
+        let tree = KdTree3::new(cloud.positions()).unwrap();
+        let config = NormalConfig {
+            radius_m: 0.12,
+            max_neighbors: 30,
+            orientation: NormalOrientation::Consistent { neighbors: 10 },
+        };
+        let up_from_the_floor_side = |p: &Point3<f32>| {
+            if p.x == 3.0 && p.z > 0.0 && p.z < 1.5 { -Vector3::x() } else { Vector3::z() }
+        };
+        // Points whose PCA normal is well defined (away from the edges), and how many of
+        // them point the way a sensor above the floor sees them.
+        let score = |normals: &[Vector3<f32>]| {
+            let fitted: Vec<f32> = cloud
+                .positions()
+                .iter()
+                .zip(normals)
+                .map(|(p, n)| n.dot(&up_from_the_floor_side(p)))
+                .filter(|d| d.abs() > 0.9)
+                .collect();
+            (fitted.len(), fitted.iter().filter(|d| **d > 0.0).count())
+        };
+        let normals = estimate_normals(&cloud, &tree, &config).unwrap();
+        let (fitted, right) = score(&normals);
+        assert!(fitted * 10 >= cloud.len() * 9, "{fitted} of {} fitted", cloud.len());
+        assert_eq!(right, fitted, "every well-fitted normal is oriented as the sensor sees it");
+        let towards_centroid =
+            NormalConfig { orientation: NormalOrientation::TowardsCentroid, ..config };
+        let (fitted_c, right_c) =
+            score(&estimate_normals(&cloud, &tree, &towards_centroid).unwrap());
+        assert!(
+            right_c + 1000 < fitted_c,
+            "towards the centroid the platform flips: {right_c} of {fitted_c}"
+        );
+
+        // A rigid motion of the cloud moves the normals with it.
+        let motion =
+            nalgebra::Isometry3::new(Vector3::new(3.0, -1.0, 2.0), Vector3::new(0.3, 1.2, -0.7));
+        let moved = cloud.transformed(&motion);
+        let moved_tree = KdTree3::new(moved.positions()).unwrap();
+        let moved_normals = estimate_normals(&moved, &moved_tree, &config).unwrap();
+        let r = motion.rotation.cast::<f32>();
+        let same =
+            normals.iter().zip(&moved_normals).filter(|(a, b)| (r * *a).dot(b) > 0.99).count();
+        assert!(same * 100 >= cloud.len() * 99, "{same} of {} follow the motion", cloud.len());
+        let bad =
+            NormalConfig { orientation: NormalOrientation::Consistent { neighbors: 0 }, ..config };
+        assert!(estimate_normals(&cloud, &tree, &bad).is_err());
     }
 
     #[test]

@@ -60,7 +60,7 @@ pub(crate) struct EvalArgs {
     /// Success threshold on the translation error, metres (default: the dataset's).
     #[arg(long)]
     max_rte_m: Option<f64>,
-    /// Normal orientation (default: the scanner origin; the centroid for ETH).
+    /// Normal orientation (default: consistent over each surface, independent of the frame).
     #[arg(long, value_enum)]
     normals_towards: Option<TowardsArg>,
     /// Refine with point-to-plane ICP (not part of the paper's protocol).
@@ -171,6 +171,8 @@ enum TowardsArg {
     Origin,
     /// Each cloud's centroid.
     Centroid,
+    /// Propagated over the surface, each part facing the centroid (frame-independent).
+    Consistent,
 }
 
 fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
@@ -218,6 +220,7 @@ fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
         c.normals_towards = match t {
             TowardsArg::Origin => NormalsTowards::Origin,
             TowardsArg::Centroid => NormalsTowards::Centroid,
+            TowardsArg::Consistent => NormalsTowards::Consistent,
         };
     }
     c.refine = args.refine;

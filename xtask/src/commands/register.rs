@@ -49,9 +49,10 @@ pub(crate) struct RegisterArgs {
     /// Refinement after the robust estimate.
     #[arg(long, value_enum, default_value_t = Refine::Icp)]
     refine: Refine,
-    /// Which way normals point: the origin of each file's frame (scans stored in their sensor
-    /// frame) or each cloud's centroid (clouds in an arbitrary frame).
-    #[arg(long, value_enum, default_value_t = Towards::Origin)]
+    /// Which way normals point: consistently over each surface (independent of the frame a
+    /// file is stored in), to the origin of each file's frame (the sensor, for scans stored
+    /// in their sensor frame) or to each cloud's centroid.
+    #[arg(long, value_enum, default_value_t = Towards::Consistent)]
     normals_towards: Towards,
     /// Ground truth: a text file with the 4x4 matrix T_tgt_from_src (`#` lines ignored).
     #[arg(long)]
@@ -173,6 +174,8 @@ enum Towards {
     Origin,
     /// The cloud's centroid.
     Centroid,
+    /// Propagated over the surface, each part facing the centroid (frame-independent).
+    Consistent,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -221,6 +224,7 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
     config.normals_towards = match args.normals_towards {
         Towards::Origin => NormalsTowards::Origin,
         Towards::Centroid => NormalsTowards::Centroid,
+        Towards::Consistent => NormalsTowards::Consistent,
     };
     // RANSAC's and FGR's inlier distance, 1.5 FPFH voxels.
     let inlier_distance_m = f64::from(config.ransac_distance_voxels * config.fpfh_voxel_m());

@@ -143,12 +143,9 @@ impl EvalConfig {
             tau2: msreg_bench::metrics::PAPER_INLIER_RATIO_THRESHOLD,
             tau2_curve: (0..=20).map(|i| f64::from(i) * 0.01).collect(),
             thresholds: dataset.thresholds(),
-            normals_towards: if dataset == Dataset::Eth {
-                // Fontana's ETH clouds are in a common world frame, not their scanner's.
-                NormalsTowards::Centroid
-            } else {
-                NormalsTowards::Origin
-            },
+            // Frame-independent: a benchmark's files need not be in their sensor's frame
+            // (Fontana's ETH clouds share a world frame), and --perturb moves them.
+            normals_towards: NormalsTowards::Consistent,
             refine: false,
             noise_bound_m: None,
             seed: 0,

@@ -8,6 +8,10 @@ pub enum NormalsTowards {
     Origin,
     /// Each cloud's centroid: for clouds stored in an arbitrary frame.
     Centroid,
+    /// Propagated over each cloud's surface so that neighbours agree, each connected part
+    /// facing the centroid on average: independent of the frame, as `Centroid`, without its
+    /// flips on surfaces that run past the centroid.
+    Consistent,
 }
 
 /// Which of the two prepared clouds the descriptor sees (and the matches live on).
@@ -70,7 +74,7 @@ impl PipelineConfig {
         Self {
             base_voxel_m,
             fpfh_voxel_factor: 2.0,
-            normals_towards: NormalsTowards::Origin,
+            normals_towards: NormalsTowards::Consistent,
             describe_at: DescribeAt::FpfhGrid,
             normal_radius_voxels: 2.0,
             feature_radius_voxels: 5.0,

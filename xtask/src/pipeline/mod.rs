@@ -105,6 +105,8 @@ pub fn downsample_with_normals(
         orientation: match towards {
             NormalsTowards::Origin => NormalOrientation::TowardsViewpoint(Point3::origin()),
             NormalsTowards::Centroid => NormalOrientation::TowardsCentroid,
+            // 10 neighbours: a connected graph on a voxelised surface, cheap to span.
+            NormalsTowards::Consistent => NormalOrientation::Consistent { neighbors: 10 },
         },
     };
     let normals = estimate_normals(&down, &tree, &normal_config)?;
