@@ -11,7 +11,9 @@
 //!
 //! - [`Teaser`]: TEASER (scale, max-clique, GNC-TLS rotation, adaptive-voting translation),
 //!   exposing each stage's inliers;
-//! - [`Fgr`]: Fast Global Registration as in the reference evaluation (Geman–McClure IRLS).
+//! - [`Fgr`]: Fast Global Registration as in the reference evaluation (Geman–McClure IRLS);
+//! - [`Sc2`]: SC²-PCR, seeds and consensus sets by second-order spatial compatibility, for
+//!   matches with very few inliers (low overlap).
 //!
 //! ```
 //! use msreg_geometry::MatchedPoints;
@@ -54,6 +56,7 @@ pub mod fgr;
 pub mod icp;
 pub mod kabsch;
 pub mod ransac;
+pub mod sc2;
 pub mod teaser;
 #[cfg(any(test, feature = "testkit"))]
 pub mod testkit;
@@ -63,6 +66,7 @@ pub use fgr::{Fgr, FgrConfig, FgrOutcome};
 pub use icp::{Icp, IcpConfig, IcpMethod};
 pub use kabsch::{kabsch, kabsch_weighted};
 pub use ransac::{Ransac, RansacConfig, RansacOutcome};
+pub use sc2::{Sc2, Sc2Config};
 pub use teaser::{
     MaxCliqueMode, RotationTimGraph, ScaleMode, StageTimings, Teaser, TeaserConfig, TeaserOutcome,
 };

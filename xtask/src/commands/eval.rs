@@ -163,6 +163,8 @@ enum EstimatorArg {
     Teaser,
     /// Fast Global Registration.
     Fgr,
+    /// SC²-PCR (second-order spatial compatibility), for low overlap.
+    Sc2,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -190,6 +192,7 @@ fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
         EstimatorArg::Ransac => EstimatorChoice::Ransac,
         EstimatorArg::Teaser => EstimatorChoice::Teaser,
         EstimatorArg::Fgr => EstimatorChoice::Fgr,
+        EstimatorArg::Sc2 => EstimatorChoice::Sc2,
     };
     let mut c = EvalConfig::paper(dataset, &args.root, estimator, &args.out);
     c.descriptor = match args.descriptor {

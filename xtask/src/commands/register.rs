@@ -12,7 +12,8 @@ use msreg_geometry::ports::{DescriptorExtractor as _, RobustEstimator as _};
 use msreg_geometry::transform::matrix_rows;
 use msreg_model::MsSvConvExtractor;
 use msreg_robust::{
-    Fgr, FgrConfig, MaxCliqueMode, RotationTimGraph, ScaleMode, Teaser, TeaserConfig,
+    Fgr, FgrConfig, MaxCliqueMode, RotationTimGraph, Sc2, Sc2Config, ScaleMode, Teaser,
+    TeaserConfig,
 };
 use serde_json::json;
 use xtask::pipeline::{
@@ -166,6 +167,9 @@ enum Estimator {
     Teaser,
     /// Fast Global Registration (Geman–McClure IRLS, TP3D's schedule).
     Fgr,
+    /// SC²-PCR: seeds and consensus by second-order spatial compatibility (low overlap); the
+    /// paper's 3DMatch lengths scaled by `--voxel` / 0.025.
+    Sc2,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -235,6 +239,9 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
         }
         Estimator::Fgr => {
             AnyEstimator::Fgr(Fgr::new(FgrConfig { inlier_distance_m, ..FgrConfig::tp3d() })?)
+        }
+        Estimator::Sc2 => {
+            AnyEstimator::Sc2(Sc2::new(Sc2Config::scaled_to_voxel(f64::from(config.base_voxel_m)))?)
         }
     };
     let estimator_name = estimator.name().to_string();

@@ -36,7 +36,7 @@ use msreg_geometry::ports::{
 };
 use msreg_geometry::transform::matrix_rows;
 use msreg_geometry::{MatchedPoints, PointCloud};
-use msreg_robust::{Fgr, FgrConfig, Icp, IcpConfig, Teaser, TeaserConfig};
+use msreg_robust::{Fgr, FgrConfig, Icp, IcpConfig, Sc2, Sc2Config, Teaser, TeaserConfig};
 use nalgebra::{Isometry3, Point3};
 use rand::SeedableRng as _;
 use rand_chacha::ChaCha8Rng;
@@ -58,6 +58,8 @@ pub enum EstimatorChoice {
     Teaser,
     /// Fast Global Registration, TP3D's schedule.
     Fgr,
+    /// SC²-PCR, the paper's 3DMatch settings scaled to the base voxel.
+    Sc2,
 }
 
 impl EstimatorChoice {
@@ -67,6 +69,7 @@ impl EstimatorChoice {
             Self::Ransac => "ransac",
             Self::Teaser => "teaser",
             Self::Fgr => "fgr",
+            Self::Sc2 => "sc2",
         }
     }
 }
@@ -471,6 +474,9 @@ fn estimator(config: &EvalConfig, p: &PipelineConfig) -> anyhow::Result<AnyEstim
             inlier_distance_m: f64::from(p.ransac_distance_voxels * p.fpfh_voxel_m()),
             ..FgrConfig::tp3d()
         })?),
+        EstimatorChoice::Sc2 => {
+            AnyEstimator::Sc2(Sc2::new(Sc2Config::scaled_to_voxel(f64::from(p.base_voxel_m)))?)
+        }
     })
 }
 

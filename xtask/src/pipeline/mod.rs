@@ -19,7 +19,7 @@ use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
 use msreg_geometry::voxel::{VoxelMode, voxelize};
 use msreg_geometry::{Descriptors, MatchedPoints, PointCloud};
 use msreg_model::MsSvConvExtractor;
-use msreg_robust::{Fgr, Icp, IcpConfig, Ransac, RansacConfig, Teaser};
+use msreg_robust::{Fgr, Icp, IcpConfig, Ransac, RansacConfig, Sc2, Teaser};
 use nalgebra::{Isometry3, Point3};
 
 pub use auto_voxel::auto_base_voxel;
@@ -218,6 +218,8 @@ pub enum AnyEstimator {
     Teaser(Teaser),
     /// Fast Global Registration.
     Fgr(Fgr),
+    /// SC²-PCR (second-order spatial compatibility), for low overlap.
+    Sc2(Sc2),
 }
 
 impl RobustEstimator for AnyEstimator {
@@ -228,6 +230,7 @@ impl RobustEstimator for AnyEstimator {
             Self::Ransac(e) => e.name(),
             Self::Teaser(e) => e.name(),
             Self::Fgr(e) => e.name(),
+            Self::Sc2(e) => e.name(),
         }
     }
 
@@ -236,6 +239,7 @@ impl RobustEstimator for AnyEstimator {
             Self::Ransac(e) => e.estimate(matches),
             Self::Teaser(e) => e.estimate(matches),
             Self::Fgr(e) => e.estimate(matches),
+            Self::Sc2(e) => e.estimate(matches),
         }
     }
 }

@@ -23,7 +23,7 @@
 //!
 //! A new estimator adds one `mod` below calling every property with its own row.
 
-use msreg_robust::{Fgr, FgrConfig, Ransac, RansacConfig, Teaser, TeaserConfig};
+use msreg_robust::{Fgr, FgrConfig, Ransac, RansacConfig, Sc2, Sc2Config, Teaser, TeaserConfig};
 
 use crate::conformance::{
     Expect, degenerate_inputs, deterministic, exact_recovery, noise_1cm, outliers,
@@ -54,6 +54,47 @@ fn teaser(_seed: u64) -> Teaser {
         ..TeaserConfig::paper_3dmatch()
     })
     .unwrap()
+}
+
+fn sc2(_seed: u64) -> Sc2 {
+    Sc2::new(Sc2Config {
+        compatibility_m: 0.05,
+        inlier_distance_m: 0.05,
+        ..Sc2Config::paper_3dmatch()
+    })
+    .unwrap()
+}
+
+mod sc2 {
+    use super::*;
+    use crate::conformance::Expect::Survives;
+
+    const EXPECTED: [Expect; 5] = [Survives; 5];
+
+    #[test]
+    fn exact() {
+        exact_recovery(sc2);
+    }
+    #[test]
+    fn noise() {
+        noise_1cm(sc2);
+    }
+    #[test]
+    fn outlier_sweep() {
+        outliers(sc2, &table(EXPECTED));
+    }
+    #[test]
+    fn swapped() {
+        swapped_is_inverse(sc2, 0.9);
+    }
+    #[test]
+    fn degenerate() {
+        degenerate_inputs(sc2);
+    }
+    #[test]
+    fn determinism() {
+        deterministic(sc2, 0.9);
+    }
 }
 
 fn fgr(_seed: u64) -> Fgr {
