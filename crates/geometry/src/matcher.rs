@@ -175,6 +175,164 @@ pub fn nearest_both_ways(a: &Descriptors, b: &Descriptors) -> Result<BothWays> {
     Ok(BothWays { src_to_tgt, tgt_to_src: best.into_iter().map(|(_, i)| i).collect() })
 }
 
+/// Parameters of [`KnnMatcher`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct KnnConfig {
+    /// Match at most this many random points per cloud (`None`: all points).
+    pub max_points: Option<usize>,
+    /// Candidates per point, in each direction.
+    pub k: usize,
+    /// Keep at most this many correspondences, the most confident first.
+    pub max_correspondences: usize,
+    /// Seed of the random subsets.
+    pub seed: u64,
+}
+
+/// The `k` nearest descriptors of every point, both ways (source → target and target →
+/// source), each with a confidence, for low overlap where the mutual test leaves too few
+/// inliers: a candidate at squared distance `dᵢ` among a point's `k` gets `1 − dᵢ / d₍ₖ₊₁₎`,
+/// a soft ratio test against the first candidate not taken (Lowe's ratio for `k = 1`).
+/// Duplicates are merged (the higher confidence kept); the result is sorted by confidence,
+/// then by index, and cut to `max_correspondences`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct KnnMatcher {
+    config: KnnConfig,
+}
+
+impl KnnMatcher {
+    /// The parameters.
+    pub fn config(&self) -> &KnnConfig {
+        &self.config
+    }
+
+    /// A matcher with these parameters.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for `k == 0` or `max_correspondences == 0`.
+    pub fn new(config: KnnConfig) -> Result<Self> {
+        if config.k == 0 || config.max_correspondences == 0 {
+            return Err(Error::InvalidParameter {
+                op: "KnnMatcher::new",
+                name: "k / max_correspondences",
+                value: format!("{} / {}", config.k, config.max_correspondences),
+                reason: "must be at least 1",
+            });
+        }
+        Ok(Self { config })
+    }
+
+    /// The correspondences with their confidences, most confident first.
+    ///
+    /// # Errors
+    /// As [`nearest_both_ways`].
+    pub fn match_with_confidence(
+        &self,
+        src: &Descriptors,
+        tgt: &Descriptors,
+    ) -> Result<Vec<(Correspondence, f32)>> {
+        let mut rng = ChaCha8Rng::seed_from_u64(self.config.seed);
+        let src_ids = random_subset(src.len(), self.config.max_points, &mut rng)?;
+        let tgt_ids = random_subset(tgt.len(), self.config.max_points, &mut rng)?;
+        let a = src.select(&src_ids)?;
+        let b = tgt.select(&tgt_ids)?;
+        let k = self.config.k;
+        let mut best: std::collections::HashMap<(u32, u32), f32> = std::collections::HashMap::new();
+        let mut add = |s: u32, t: u32, c: f32| {
+            let e = best.entry((s, t)).or_insert(c);
+            *e = e.max(c);
+        };
+        for (i, cands) in k_nearest(&a, &b, k + 1)?.iter().enumerate() {
+            for (c, t) in with_confidence(cands, k) {
+                add(src_ids[i], tgt_ids[t as usize], c);
+            }
+        }
+        for (j, cands) in k_nearest(&b, &a, k + 1)?.iter().enumerate() {
+            for (c, s) in with_confidence(cands, k) {
+                add(src_ids[s as usize], tgt_ids[j], c);
+            }
+        }
+        let mut out: Vec<(Correspondence, f32)> =
+            best.into_iter().map(|((s, t), c)| (Correspondence { src: s, tgt: t }, c)).collect();
+        out.sort_by(|x, y| {
+            y.1.total_cmp(&x.1).then(x.0.src.cmp(&y.0.src)).then(x.0.tgt.cmp(&y.0.tgt))
+        });
+        out.truncate(self.config.max_correspondences);
+        Ok(out)
+    }
+}
+
+impl FeatureMatcher for KnnMatcher {
+    type Error = Error;
+
+    fn match_features(&self, src: &Descriptors, tgt: &Descriptors) -> Result<Vec<Correspondence>> {
+        Ok(self.match_with_confidence(src, tgt)?.into_iter().map(|(c, _)| c).collect())
+    }
+}
+
+/// The first `k` of `candidates` (ascending squared distance) with `1 − dᵢ / d_k`, `d_k` the
+/// candidate after them (or the last one when there are no more).
+fn with_confidence(candidates: &[Best], k: usize) -> impl Iterator<Item = (f32, u32)> + '_ {
+    let reference = candidates.get(k).or(candidates.last()).map_or(0.0, |c| c.0);
+    candidates.iter().take(k).map(move |&(d, j)| {
+        let c = if reference > 0.0 { (1.0 - d.max(0.0) / reference).max(0.0) } else { 0.0 };
+        (c, j)
+    })
+}
+
+/// For every row of `a`, its `k` nearest rows of `b` (fewer when `b` is smaller), ascending
+/// by squared distance, ties to the lower index.
+///
+/// # Errors
+/// As [`nearest_both_ways`].
+pub fn k_nearest(a: &Descriptors, b: &Descriptors, k: usize) -> Result<Vec<Vec<Best>>> {
+    if a.dim() != b.dim() {
+        return Err(Error::LengthMismatch {
+            op: "k_nearest",
+            what: "descriptor dimension",
+            got: b.dim(),
+            expected: a.dim(),
+        });
+    }
+    if a.is_empty() || b.is_empty() {
+        return Err(Error::TooFewPoints { op: "k_nearest", needed: 1, got: a.len().min(b.len()) });
+    }
+    let (n, dim) = (b.len(), b.dim());
+    let k = k.min(n);
+    let nb: Vec<f32> = (0..n).map(|j| b.row(j).iter().map(|v| v * v).sum()).collect();
+    let bt = DMatrixView::from_slice(b.as_slice(), dim, n);
+    let blocks: Vec<Vec<Vec<Best>>> = (0..a.len())
+        .step_by(BLOCK_ROWS)
+        .collect::<Vec<_>>()
+        .into_par_iter()
+        .map(|start| {
+            let rows = BLOCK_ROWS.min(a.len() - start);
+            let block = DMatrix::from_row_slice(
+                rows,
+                dim,
+                &a.as_slice()[start * dim..(start + rows) * dim],
+            );
+            let dots = block * bt;
+            (0..rows)
+                .map(|r| {
+                    let na: f32 = a.row(start + r).iter().map(|v| v * v).sum();
+                    let mut top: Vec<Best> = Vec::with_capacity(k + 1);
+                    for j in 0..n {
+                        let d = na + nb[j] - 2.0 * dots[(r, j)];
+                        if top.len() < k || d < top[top.len() - 1].0 {
+                            // Insert after equal distances: the lower index stays first.
+                            let at = top.partition_point(|c| c.0 <= d);
+                            top.insert(at, (d, j as u32));
+                            top.truncate(k);
+                        }
+                    }
+                    top
+                })
+                .collect()
+        })
+        .collect();
+    Ok(blocks.into_iter().flatten().collect())
+}
+
 #[cfg(test)]
 mod tests {
     use rand::Rng as _;
@@ -237,6 +395,60 @@ mod tests {
         assert_eq!(c1, m.match_features(&a, &b).unwrap());
         let mutual = MutualMatcher::new(MatcherConfig { mutual: true, ..MatcherConfig::paper(9) });
         assert!(mutual.match_features(&a, &b).unwrap().len() < 3000);
+    }
+
+    #[test]
+    fn k_nearest_agrees_with_sorting_every_distance() {
+        let a = random_descriptors(300, 16, 7);
+        let b = random_descriptors(400, 16, 8);
+        let knn = k_nearest(&a, &b, 5).unwrap();
+        for (i, top) in knn.iter().enumerate() {
+            let mut all: Vec<(f32, u32)> =
+                (0..b.len()).map(|j| (sq_dist(a.row(i), b.row(j)), j as u32)).collect();
+            all.sort_by(|x, y| x.0.total_cmp(&y.0));
+            let want: Vec<u32> = all[..5].iter().map(|c| c.1).collect();
+            let got: Vec<u32> = top.iter().map(|c| c.1).collect();
+            assert_eq!(got, want, "row {i}");
+        }
+        assert_eq!(k_nearest(&a, &random_descriptors(3, 16, 9), 5).unwrap()[0].len(), 3);
+    }
+
+    #[test]
+    fn knn_matches_hold_the_true_match_beyond_the_nearest_and_rank_by_confidence() {
+        // Each target is its source plus noise, and every source has a decoy nearer than its
+        // true target: the mutual test keeps the decoys, the 2 nearest keep both.
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let a = random_descriptors(200, 8, 12);
+        let mut data = Vec::new();
+        for i in 0..200 {
+            data.extend(a.row(i).iter().map(|v| v + 0.02 * rng.random::<f32>())); // true, 0..200
+        }
+        for i in 0..200 {
+            data.extend(a.row(i).iter().map(|v| v + 0.001)); // decoy, 200..400
+        }
+        let b = Descriptors::new(8, data).unwrap();
+        let m = KnnMatcher::new(KnnConfig {
+            max_points: None,
+            k: 2,
+            max_correspondences: 10_000,
+            seed: 0,
+        })
+        .unwrap();
+        let with = m.match_with_confidence(&a, &b).unwrap();
+        let truth = with.iter().filter(|(c, _)| c.tgt == c.src).count();
+        assert_eq!(truth, 200, "every true match is a candidate");
+        assert!(with.windows(2).all(|w| w[0].1 >= w[1].1), "sorted by confidence");
+        assert!(with.iter().all(|(_, c)| (0.0..=1.0).contains(c)));
+        let mutual = MutualMatcher::new(MatcherConfig { max_points: None, mutual: true, seed: 0 })
+            .match_features(&a, &b)
+            .unwrap();
+        assert!(mutual.iter().filter(|c| c.tgt == c.src).count() < 20);
+        let capped = KnnMatcher::new(KnnConfig { max_correspondences: 50, ..*m.config() })
+            .unwrap()
+            .match_features(&a, &b)
+            .unwrap();
+        assert_eq!(capped.len(), 50);
+        assert!(KnnMatcher::new(KnnConfig { k: 0, ..*m.config() }).is_err());
     }
 
     #[test]

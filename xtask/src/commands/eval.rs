@@ -66,6 +66,10 @@ pub(crate) struct EvalArgs {
     /// Refine with point-to-plane ICP (not part of the paper's protocol).
     #[arg(long)]
     refine: bool,
+    /// Give the estimator the K nearest descriptors of every point in both directions (the
+    /// 5000 most confident) instead of the mutual matches: more inliers at low overlap.
+    #[arg(long, value_name = "K")]
+    knn: Option<usize>,
     /// TEASER noise bound, metres (default: 0.1 scaled by voxel / 0.025).
     #[arg(long)]
     noise_bound: Option<f64>,
@@ -227,6 +231,7 @@ fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
         };
     }
     c.refine = args.refine;
+    c.knn = args.knn;
     c.noise_bound_m = args.noise_bound;
     c.seed = args.seed;
     c.perturbations = args
@@ -254,7 +259,8 @@ fn data_prefix(c: &EvalConfig) -> String {
 /// The method part: `<descriptor label>-<estimator>[-icp]`.
 fn method_label(c: &EvalConfig) -> String {
     let icp = if c.refine { "-icp" } else { "" };
-    format!("{}-{}{icp}", c.descriptor.label(), c.estimator.name())
+    let knn = c.knn.map(|k| format!("-knn{k}")).unwrap_or_default();
+    format!("{}{knn}-{}{icp}", c.descriptor.label(), c.estimator.name())
 }
 
 /// The default name of a run's files: `<dataset>-<root folder>-<method>`.

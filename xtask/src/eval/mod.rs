@@ -30,7 +30,7 @@ use msreg_bench::metrics::{
 use msreg_bench::perturb::{PerturbConfig, Perturbation, perturb_pair};
 use msreg_bench::report::{PairResult, Summary, SummaryConfig, render_markdown, summarize};
 use msreg_bench::splits::{Split, TrainingScans};
-use msreg_geometry::matcher::{MatcherConfig, MutualMatcher};
+use msreg_geometry::matcher::{KnnConfig, KnnMatcher, MatcherConfig, MutualMatcher};
 use msreg_geometry::ports::{
     DescriptorExtractor as _, FeatureMatcher as _, Refiner as _, RobustEstimator as _,
 };
@@ -48,6 +48,9 @@ use crate::pipeline::{
 };
 use cache::CachedFragment;
 use results::{ResultWriter, read_finished};
+
+/// Correspondences kept by `--knn`: what SC²-PCR's paper solves per pair.
+pub const KNN_MAX_CORRESPONDENCES: usize = 5000;
 
 /// The robust estimator of an evaluation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -103,6 +106,9 @@ pub struct EvalConfig {
     pub normals_towards: NormalsTowards,
     /// Point-to-plane ICP after the estimator (not in the paper's protocol).
     pub refine: bool,
+    /// Give the estimator the `k` nearest descriptors of every point both ways, the 5000 most
+    /// confident (issue #22) instead of the mutual matches; FMR keeps the mutual test.
+    pub knn: Option<usize>,
     /// TEASER's noise bound, metres; `None`: 0.1 m scaled by `base voxel / 0.025`.
     pub noise_bound_m: Option<f64>,
     /// Seed of every random choice.
@@ -150,6 +156,7 @@ impl EvalConfig {
             // (Fontana's ETH clouds share a world frame), and --perturb moves them.
             normals_towards: NormalsTowards::Consistent,
             refine: false,
+            knn: None,
             noise_bound_m: None,
             seed: 0,
             perturbations: Vec::new(),
@@ -167,7 +174,7 @@ impl EvalConfig {
         format!(
             "dataset={} descriptor={} model={:?} model_modified={:?} estimator={} voxel={:?} \
              points={} tau1={} rot<{} trans<{} normals={:?} refine={} noise_bound={:?} seed={} \
-             perturb={}",
+             perturb={} knn={:?}",
             self.dataset.name(),
             self.descriptor.name(),
             self.descriptor.model(),
@@ -185,7 +192,8 @@ impl EvalConfig {
             self.refine,
             self.noise_bound_m,
             self.seed,
-            self.perturbation_label()
+            self.perturbation_label(),
+            self.knn
         )
     }
 
@@ -593,13 +601,22 @@ pub fn evaluate_pair(
     let fmr_s = clock.elapsed().as_secs_f64();
 
     let clock = Instant::now();
-    let matcher = MutualMatcher::new(MatcherConfig {
-        max_points: Some(config.num_points),
-        mutual: true,
-        seed: config.seed,
-    });
-    let correspondences =
-        matcher.match_features(&src.fragment.descriptors, &tgt.fragment.descriptors)?;
+    let (src_d, tgt_d) = (&src.fragment.descriptors, &tgt.fragment.descriptors);
+    let correspondences = match config.knn {
+        None => MutualMatcher::new(MatcherConfig {
+            max_points: Some(config.num_points),
+            mutual: true,
+            seed: config.seed,
+        })
+        .match_features(src_d, tgt_d)?,
+        Some(k) => KnnMatcher::new(KnnConfig {
+            max_points: Some(config.num_points),
+            k,
+            max_correspondences: KNN_MAX_CORRESPONDENCES,
+            seed: config.seed,
+        })?
+        .match_features(src_d, tgt_d)?,
+    };
     let matches = MatchedPoints::from_correspondences(src_c, tgt_c, &correspondences)?;
     let match_s = clock.elapsed().as_secs_f64();
 
