@@ -153,3 +153,52 @@ fn timing() {
         }
     }
 }
+
+/// SC²-PCR's time beside TEASER's table: the same problems, the compatibility and inlier
+/// distances at TEASER's noise bound (0.1 m). Printed, success asserted; N = 1000 at 95 % by
+/// default, {1000, 5000} × {0.95, 0.99} with `RUN_SLOW_TESTS=1`.
+#[test]
+fn sc2_timing_table() {
+    use msreg_geometry::ports::RobustEstimator as _;
+    use msreg_robust::{Sc2, Sc2Config};
+
+    let sc2 = Sc2::new(Sc2Config {
+        compatibility_m: 0.1,
+        inlier_distance_m: 0.1,
+        ..Sc2Config::paper_3dmatch()
+    })
+    .unwrap();
+    let cases: &[(usize, f64)] = if slow() {
+        &[(1000, 0.95), (1000, 0.99), (5000, 0.95), (5000, 0.99)]
+    } else {
+        &[(1000, 0.95)]
+    };
+    for &(n, ratio) in cases {
+        let problem = synthetic_matches(&SyntheticMatchesConfig::cube(n, ratio, 7)).unwrap();
+        for threads in [1, 2] {
+            let mut times = Vec::new();
+            let mut last = None;
+            for _ in 0..3 {
+                let (estimate, elapsed) = in_pool(threads, || {
+                    let start = Instant::now();
+                    let e = sc2.estimate(&problem.matches).unwrap();
+                    (e, start.elapsed())
+                });
+                times.push(elapsed);
+                last = Some(estimate);
+            }
+            times.sort();
+            let estimate = last.unwrap();
+            let rotation = rotation_error_deg(&estimate.t_tgt_from_src, &problem.t_tgt_from_src);
+            let translation =
+                translation_error_m(&estimate.t_tgt_from_src, &problem.t_tgt_from_src);
+            println!(
+                "sc2 N={n} outliers={ratio} threads={threads}: {:.1} ms, {} inliers ({} true), {rotation:.2}°, {translation:.3} m",
+                times[1].as_secs_f64() * 1e3,
+                estimate.inliers.len(),
+                problem.inliers.len()
+            );
+            assert!(estimate.valid && rotation < 2.0 && translation < 0.05, "N={n} {ratio}");
+        }
+    }
+}
