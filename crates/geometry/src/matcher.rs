@@ -55,11 +55,7 @@ impl FeatureMatcher for MutualMatcher {
     type Error = Error;
 
     fn match_features(&self, src: &Descriptors, tgt: &Descriptors) -> Result<Vec<Correspondence>> {
-        let mut rng = ChaCha8Rng::seed_from_u64(self.config.seed);
-        let src_ids = random_subset(src.len(), self.config.max_points, &mut rng)?;
-        let tgt_ids = random_subset(tgt.len(), self.config.max_points, &mut rng)?;
-        let a = src.select(&src_ids)?;
-        let b = tgt.select(&tgt_ids)?;
+        let (src_ids, a, tgt_ids, b) = subsets(src, tgt, self.config.max_points, self.config.seed)?;
         let nn = nearest_both_ways(&a, &b)?;
         Ok(nn
             .src_to_tgt
@@ -69,6 +65,42 @@ impl FeatureMatcher for MutualMatcher {
             .map(|(i, &j)| Correspondence { src: src_ids[i], tgt: tgt_ids[j as usize] })
             .collect())
     }
+}
+
+/// The seeded random subsets both matchers work on: each side's kept indices and their
+/// descriptors.
+fn subsets(
+    src: &Descriptors,
+    tgt: &Descriptors,
+    max_points: Option<usize>,
+    seed: u64,
+) -> Result<(Vec<u32>, Descriptors, Vec<u32>, Descriptors)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let src_ids = random_subset(src.len(), max_points, &mut rng)?;
+    let tgt_ids = random_subset(tgt.len(), max_points, &mut rng)?;
+    let (a, b) = (src.select(&src_ids)?, tgt.select(&tgt_ids)?);
+    Ok((src_ids, a, tgt_ids, b))
+}
+
+/// Squared norm of every row.
+fn sq_norms(d: &Descriptors) -> Vec<f32> {
+    (0..d.len()).map(|i| d.row(i).iter().map(|v| v * v).sum()).collect()
+}
+
+/// Both sides have the same dimension and at least one row.
+fn check_searchable(op: &'static str, a: &Descriptors, b: &Descriptors) -> Result<()> {
+    if a.dim() != b.dim() {
+        return Err(Error::LengthMismatch {
+            op,
+            what: "descriptor dimension",
+            got: b.dim(),
+            expected: a.dim(),
+        });
+    }
+    if a.is_empty() || b.is_empty() {
+        return Err(Error::TooFewPoints { op, needed: 1, got: a.len().min(b.len()) });
+    }
+    Ok(())
 }
 
 /// Sorted random indices `< n`, at most `max` of them, without replacement.
@@ -109,25 +141,8 @@ pub struct BothWays {
 /// [`Error::LengthMismatch`] if the dimensions differ, [`Error::TooFewPoints`] if either side
 /// is empty.
 pub fn nearest_both_ways(a: &Descriptors, b: &Descriptors) -> Result<BothWays> {
-    if a.dim() != b.dim() {
-        return Err(Error::LengthMismatch {
-            op: "nearest_both_ways",
-            what: "descriptor dimension",
-            got: b.dim(),
-            expected: a.dim(),
-        });
-    }
-    if a.is_empty() || b.is_empty() {
-        return Err(Error::TooFewPoints {
-            op: "nearest_both_ways",
-            needed: 1,
-            got: a.len().min(b.len()),
-        });
-    }
+    check_searchable("nearest_both_ways", a, b)?;
     let (n, dim) = (b.len(), b.dim());
-    let sq_norms = |d: &Descriptors| -> Vec<f32> {
-        (0..d.len()).map(|i| d.row(i).iter().map(|v| v * v).sum()).collect()
-    };
     let (na, nb) = (sq_norms(a), sq_norms(b));
     // Row-major n × dim is column-major dim × n: the transpose comes for free.
     let bt = DMatrixView::from_slice(b.as_slice(), dim, n);
@@ -230,11 +245,7 @@ impl KnnMatcher {
         src: &Descriptors,
         tgt: &Descriptors,
     ) -> Result<Vec<(Correspondence, f32)>> {
-        let mut rng = ChaCha8Rng::seed_from_u64(self.config.seed);
-        let src_ids = random_subset(src.len(), self.config.max_points, &mut rng)?;
-        let tgt_ids = random_subset(tgt.len(), self.config.max_points, &mut rng)?;
-        let a = src.select(&src_ids)?;
-        let b = tgt.select(&tgt_ids)?;
+        let (src_ids, a, tgt_ids, b) = subsets(src, tgt, self.config.max_points, self.config.seed)?;
         let k = self.config.k;
         let mut best: std::collections::HashMap<(u32, u32), f32> = std::collections::HashMap::new();
         let mut add = |s: u32, t: u32, c: f32| {
@@ -285,20 +296,10 @@ fn with_confidence(candidates: &[Best], k: usize) -> impl Iterator<Item = (f32, 
 /// # Errors
 /// As [`nearest_both_ways`].
 pub fn k_nearest(a: &Descriptors, b: &Descriptors, k: usize) -> Result<Vec<Vec<Best>>> {
-    if a.dim() != b.dim() {
-        return Err(Error::LengthMismatch {
-            op: "k_nearest",
-            what: "descriptor dimension",
-            got: b.dim(),
-            expected: a.dim(),
-        });
-    }
-    if a.is_empty() || b.is_empty() {
-        return Err(Error::TooFewPoints { op: "k_nearest", needed: 1, got: a.len().min(b.len()) });
-    }
+    check_searchable("k_nearest", a, b)?;
     let (n, dim) = (b.len(), b.dim());
     let k = k.min(n);
-    let nb: Vec<f32> = (0..n).map(|j| b.row(j).iter().map(|v| v * v).sum()).collect();
+    let (na, nb) = (sq_norms(a), sq_norms(b));
     let bt = DMatrixView::from_slice(b.as_slice(), dim, n);
     let blocks: Vec<Vec<Vec<Best>>> = (0..a.len())
         .step_by(BLOCK_ROWS)
@@ -314,10 +315,9 @@ pub fn k_nearest(a: &Descriptors, b: &Descriptors, k: usize) -> Result<Vec<Vec<B
             let dots = block * bt;
             (0..rows)
                 .map(|r| {
-                    let na: f32 = a.row(start + r).iter().map(|v| v * v).sum();
                     let mut top: Vec<Best> = Vec::with_capacity(k + 1);
                     for j in 0..n {
-                        let d = na + nb[j] - 2.0 * dots[(r, j)];
+                        let d = na[start + r] + nb[j] - 2.0 * dots[(r, j)];
                         if top.len() < k || d < top[top.len() - 1].0 {
                             // Insert after equal distances: the lower index stays first.
                             let at = top.partition_point(|c| c.0 <= d);

@@ -126,31 +126,9 @@ impl Fgr {
     /// - [`Error::InvalidInput`] for a non-finite coordinate or more than `u32::MAX` matches.
     pub fn run(&self, matches: &MatchedPoints) -> Result<FgrOutcome> {
         const OP: &str = "Fgr::estimate";
+        crate::error::check_matches(OP, matches, MIN_CORRESPONDENCES)?;
         let n = matches.len();
-        if n < MIN_CORRESPONDENCES {
-            return Err(Error::TooFewCorrespondences {
-                op: OP,
-                needed: MIN_CORRESPONDENCES,
-                got: n,
-            });
-        }
-        if u32::try_from(n).is_err() {
-            return Err(Error::InvalidInput {
-                op: OP,
-                name: "matches",
-                value: n.to_string(),
-                reason: "inlier indices are u32: at most u32::MAX matches",
-            });
-        }
         let (src, tgt) = (matches.src(), matches.tgt());
-        if let Some(bad) = src.iter().chain(tgt).find(|p| !p.iter().all(|v| v.is_finite())) {
-            return Err(Error::InvalidInput {
-                op: OP,
-                name: "point",
-                value: format!("{:?}", bad.coords.as_slice()),
-                reason: "every coordinate must be finite",
-            });
-        }
         let config = &self.config;
         let mut moved: Vec<Point3<f64>> = src.to_vec();
         let mut weights = vec![1.0; n];

@@ -321,31 +321,8 @@ impl RobustEstimator for Sc2 {
 
     fn estimate(&self, matches: &MatchedPoints) -> Result<Estimate> {
         const OP: &str = "Sc2::estimate";
-        let n = matches.len();
-        if n < MIN_CORRESPONDENCES {
-            return Err(Error::TooFewCorrespondences {
-                op: OP,
-                needed: MIN_CORRESPONDENCES,
-                got: n,
-            });
-        }
-        if u32::try_from(n).is_err() {
-            return Err(Error::InvalidInput {
-                op: OP,
-                name: "matches",
-                value: n.to_string(),
-                reason: "inlier indices are u32: at most u32::MAX matches",
-            });
-        }
+        crate::error::check_matches(OP, matches, MIN_CORRESPONDENCES)?;
         let (src, tgt) = (matches.src(), matches.tgt());
-        if let Some(bad) = src.iter().chain(tgt).find(|p| !p.iter().all(|v| v.is_finite())) {
-            return Err(Error::InvalidInput {
-                op: OP,
-                name: "point",
-                value: format!("{:?}", bad.coords.as_slice()),
-                reason: "every coordinate must be finite",
-            });
-        }
         let graph = Compatibility::build(src, tgt, self.config.compatibility_m);
         let seeds = self.seeds(src, &graph);
         let hypotheses: Vec<Option<Hypothesis>> =
