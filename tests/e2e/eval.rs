@@ -6,7 +6,10 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use msreg::EstimatorKind;
 use msreg_bench::datasets::Dataset;
+use msreg_bench::eval::plots::{Comparison, Method};
+use msreg_bench::eval::{EvalConfig, run};
 use msreg_bench::metrics::{information_error, registration_errors};
 use msreg_bench::plot::Chart;
 use msreg_bench::report::PairResult;
@@ -15,8 +18,6 @@ use msreg_geometry::io::write_ply;
 use msreg_geometry::synthetic::demo_pair;
 use msreg_geometry::transform::{isometry_from_matrix, matrix_rows};
 use nalgebra::{Isometry3, Matrix4, Matrix6};
-use xtask::eval::plots::{Comparison, Method};
-use xtask::eval::{EstimatorChoice, EvalConfig, run};
 
 /// Writes fragments 0, 1 (demo pair 1) and 2, 4 (demo pair 2) and their gt files; returns the
 /// two ground truths `T_i_from_j` and the information matrix of pair (2, 4).
@@ -65,12 +66,12 @@ fn eval_on_a_two_pair_fixture_checks_every_number() {
     let scene = root.join("synthetic-rooms");
     let (gt_a, gt_b, sigma) = write_fixture(&scene);
     let out = root.join("out");
-    let mut config = EvalConfig::paper(Dataset::ThreeDMatch, &scene, EstimatorChoice::Ransac, &out);
+    let mut config = EvalConfig::paper(Dataset::ThreeDMatch, &scene, EstimatorKind::Ransac, &out);
     // The fixture's scans are stored in their sensor frames, where normals towards the
     // origin face the sensor exactly; the frame-independent default misorients 3–26 % of
     // them on these synthetic rooms and RANSAC misses some pairs without ICP (MODELS.md,
     // RESULTS.md "FPFH's normal orientation"). This test checks the engine's numbers.
-    config.normals_towards = xtask::pipeline::NormalsTowards::Origin;
+    config.normals_towards = msreg::NormalsTowards::Origin;
     let report = run(&config).unwrap();
     assert!(report.failed.is_empty(), "{:?}", report.failed);
     assert_eq!((report.results.len(), report.resumed), (2, 0));
@@ -204,16 +205,16 @@ fn eval_on_a_two_pair_fixture_checks_every_number() {
 /// uniformly random rotation about its centroid) is scored against the turned ground truth.
 #[test]
 fn eval_refuses_pairs_outside_the_split_and_scores_perturbed_pairs() {
+    use msreg::NormalsTowards;
     use msreg_bench::perturb::Perturbation;
     use msreg_bench::splits::Split;
-    use xtask::pipeline::NormalsTowards;
 
     let root = std::env::temp_dir().join(format!("msreg-e2e-split-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
     let scene = root.join("synthetic-rooms");
     write_fixture(&scene);
     let out = root.join("out");
-    let mut config = EvalConfig::paper(Dataset::ThreeDMatch, &scene, EstimatorChoice::Ransac, &out);
+    let mut config = EvalConfig::paper(Dataset::ThreeDMatch, &scene, EstimatorKind::Ransac, &out);
     config.normals_towards = NormalsTowards::Centroid;
 
     let split_text = |test: &str, validation: &str| {

@@ -4,13 +4,13 @@
 
 use std::path::PathBuf;
 
+use msreg::{NormalsTowards, PipelineConfig, classical, downsample_with_normals};
+use msreg_bench::fixtures::{SYNTHETIC_PAIR_VOXEL_M, synthetic_pair, synthetic_render};
 use msreg_geometry::io::{read_cloud, read_transform};
 use msreg_geometry::ports::Refiner as _;
 use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
 use msreg_robust::{Icp, IcpConfig};
 use nalgebra::{Isometry3, Vector3};
-use xtask::fixtures::{SYNTHETIC_PAIR_VOXEL_M, synthetic_pair, synthetic_render};
-use xtask::pipeline::{NormalsTowards, PipelineConfig, classical, downsample_with_normals};
 
 fn fixture(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../fixtures/synthetic-pair").join(name)

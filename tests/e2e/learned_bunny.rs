@@ -4,24 +4,24 @@
 
 use std::path::Path;
 
+use msreg::DescriptorChoice;
+use msreg::EstimatorKind;
 use msreg_bench::datasets::Dataset;
+use msreg_bench::eval::{EvalConfig, EvalReport, run};
 use msreg_bench::metrics::SuccessThresholds;
 use msreg_tests::shared_data;
-use xtask::eval::{EstimatorChoice, EvalConfig, EvalReport, run};
-use xtask::pipeline::DescriptorChoice;
 
 /// The bunny pairs with `descriptor`, TEASER at an 8 mm bound (the 0.1 m of 3DMatch scaled as
 /// τ1 is), then ICP; judged at 5° / 5 mm.
 fn evaluate_bunny(data: &Path, descriptor: DescriptorChoice, out: &Path) -> EvalReport {
     let mut config =
-        EvalConfig::paper(Dataset::Scans, &data.join("bunny"), EstimatorChoice::Teaser, out);
+        EvalConfig::paper(Dataset::Scans, &data.join("bunny"), EstimatorKind::Teaser, out);
     config.descriptor = descriptor;
     config.base_voxel_m = Some(0.002);
     config.tau1_m = 0.008;
     config.thresholds = SuccessThresholds { rotation_deg: 5.0, translation_m: 0.005 };
     config.noise_bound_m = Some(0.008);
     config.refine = true;
-    config.progress = false;
     let report = run(&config).unwrap();
     assert!(report.failed.is_empty(), "{:?}", report.failed);
     assert_eq!(report.results.len(), 3, "the three consecutive bunny pairs");

@@ -1,11 +1,11 @@
 use std::path::Path;
 
+use msreg::{Evaluation, PipelineConfig, auto_base_voxel, classical, evaluate};
 use msreg_geometry::PointCloud;
 use msreg_geometry::io::gt_log::read_gt_log;
 use msreg_geometry::io::{read_cloud, read_named_poses, read_transform};
 use msreg_tests::shared_data;
 use nalgebra::Isometry3;
-use xtask::pipeline::{Evaluation, PipelineConfig, auto_base_voxel, classical, evaluate};
 
 /// Registers `src` onto `tgt` at `base_voxel_m` and returns the errors against `gt`.
 fn register(

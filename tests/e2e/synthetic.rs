@@ -1,5 +1,5 @@
+use msreg::{PipelineConfig, classical, evaluate};
 use msreg_geometry::synthetic::demo_pair;
-use xtask::pipeline::{PipelineConfig, classical, evaluate};
 
 #[test]
 fn demo_pair_registers_within_a_degree() {

@@ -486,3 +486,101 @@ fn demo_registers_each_pair_with_the_shipped_model_and_fpfh() {
     assert!(stdout.contains("msvconv-indoor-w025.safetensors"), "the shipped model by default");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The 4×4 transform under `key` of a JSON object, row-major, as written (serde_json
+/// round-trips every f64).
+fn transform_of(v: &serde_json::Value, key: &str) -> Vec<f64> {
+    v[key]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|r| r.as_array().unwrap().clone())
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+fn assert_same_transform(a: &[f64], b: &[f64], what: &str) {
+    assert_eq!(a.len(), 16, "{what}");
+    let worst = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    assert!(worst <= 1e-9, "{what}: transforms differ by {worst}: {a:?} vs {b:?}");
+}
+
+/// The redkitchen pair 1 → 0 of ../shared/data, if present.
+fn redkitchen() -> Option<(PathBuf, PathBuf)> {
+    let dir = msreg_tests::shared_data()?.join("3dmatch/7-scenes-redkitchen");
+    Some((dir.join("cloud_bin_1.ply"), dir.join("cloud_bin_0.ply")))
+}
+
+/// `register`'s flags for the comparisons below: what the one-call API and `eval` are given.
+const REGISTER_FLAGS: [&str; 6] = ["--voxel", "0.025", "--max-points", "5000", "--json", "--seed"];
+
+fn register_redkitchen(src: &Path, tgt: &Path) -> Vec<f64> {
+    let mut args: Vec<&std::ffi::OsStr> =
+        vec!["register".as_ref(), src.as_os_str(), tgt.as_os_str()];
+    args.extend(REGISTER_FLAGS.iter().map(std::ffi::OsStr::new));
+    args.push("3".as_ref());
+    let o = xtask(&args);
+    assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+    transform_of(&serde_json::from_slice(&o.stdout).unwrap(), "T_tgt_from_src")
+}
+
+#[test]
+fn register_and_the_one_call_api_give_the_same_transform_on_redkitchen() {
+    let Some((src, tgt)) = redkitchen() else { return };
+    let from_cli = register_redkitchen(&src, &tgt);
+    let registered = msreg::Registration::builder()
+        .voxel_m(0.025)
+        .max_match_points(5000)
+        .seed(3)
+        .build()
+        .unwrap()
+        .register(
+            &msreg_geometry::io::read_cloud(&src).unwrap(),
+            &msreg_geometry::io::read_cloud(&tgt).unwrap(),
+        )
+        .unwrap();
+    assert!(registered.valid());
+    let rows = matrix_rows(&registered.t_tgt_from_src());
+    assert_same_transform(&from_cli, &rows.concat(), "register vs msreg::Registration");
+}
+
+#[test]
+fn register_and_eval_give_the_same_transform_for_the_same_pair_and_flags() {
+    let Some((src, tgt)) = redkitchen() else { return };
+    let from_register = register_redkitchen(&src, &tgt);
+    let dir = scratch("same-as-eval");
+    // The ground truth only feeds the metrics, not the transform: the identity will do.
+    std::fs::write(dir.join("gt.txt"), "1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n").unwrap();
+    let list = format!("kitchen {} {} gt.txt\n", src.display(), tgt.display());
+    std::fs::write(dir.join("pairs.txt"), list).unwrap();
+    let (list, out, json) = (dir.join("pairs.txt"), dir.join("out"), dir.join("pairs.jsonl"));
+    let args: Vec<&std::ffi::OsStr> = vec![
+        "eval".as_ref(),
+        "--dataset".as_ref(),
+        "pairs".as_ref(),
+        "--root".as_ref(),
+        dir.as_os_str(),
+        "--pairs".as_ref(),
+        list.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--json".as_ref(),
+        json.as_os_str(),
+        "--quiet".as_ref(),
+        // register's --voxel, --max-points, --seed and its default ICP.
+        "--voxel".as_ref(),
+        "0.025".as_ref(),
+        "--points".as_ref(),
+        "5000".as_ref(),
+        "--seed".as_ref(),
+        "3".as_ref(),
+        "--refine".as_ref(),
+    ];
+    let o = xtask(&args);
+    assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&json).unwrap();
+    let line: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+    let from_eval = transform_of(&line["result"], "t_tgt_from_src");
+    assert_same_transform(&from_register, &from_eval, "register vs eval");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -21,6 +21,8 @@
 
 pub mod datasets;
 pub mod error;
+pub mod eval;
+pub mod fixtures;
 mod glyphs;
 pub mod metrics;
 pub mod perturb;

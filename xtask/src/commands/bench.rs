@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 use clap::{Args, Subcommand};
+use msreg::{NormalsTowards, downsample_with_normals};
 use msreg_geometry::fpfh::{FpfhConfig, compute_fpfh};
 use msreg_geometry::io::gt_log::read_gt_log;
 use msreg_geometry::io::read_cloud;
@@ -16,7 +17,6 @@ use msreg_geometry::transform::{matrix_rows, rotation_error_deg, translation_err
 use msreg_geometry::{MatchedPoints, PointCloud};
 use msreg_robust::{Icp, IcpConfig, Ransac, RansacConfig};
 use serde_json::json;
-use xtask::pipeline::{NormalsTowards, downsample_with_normals};
 
 /// Arguments of `bench`.
 #[derive(Debug, Args)]

@@ -8,17 +8,17 @@ use std::process::ExitCode;
 
 use anyhow::Context as _;
 use clap::Args;
+use msreg::{
+    AnyEstimator, DescribeAt, EstimatorKind, Outcome, PipelineConfig, classical, evaluate,
+    learned_with,
+};
 use msreg_bench::render::{RegistrationView, RenderConfig, render_registration, save_png};
 use msreg_geometry::PointCloud;
 use msreg_geometry::io::{read_cloud, read_transform, write_ply};
 use msreg_geometry::synthetic::demo_pair;
 use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
 use msreg_model::MsSvConvExtractor;
-use msreg_robust::{Teaser, TeaserConfig};
 use nalgebra::Isometry3;
-use xtask::pipeline::{
-    AnyEstimator, DescribeAt, Outcome, PipelineConfig, classical, evaluate, learned_with,
-};
 
 /// 3DMatch's success thresholds (rotation, translation), which the demo must meet.
 const SUCCESS_DEG_M: (f64, f64) = (15.0, 0.3);
@@ -142,16 +142,9 @@ fn register_and_report(
             let finest_m = extractor.model().config().grid_sizes_m[0];
             let mut config = PipelineConfig::for_base_voxel(finest_m as f32, seed);
             config.describe_at = DescribeAt::BaseGrid;
-            let teaser = Teaser::new(TeaserConfig {
-                noise_bound_m: config.teaser_noise_bound_m(),
-                ..TeaserConfig::paper_3dmatch()
-            })?;
-            let pipeline = learned_with(
-                &config,
-                (*extractor).clone(),
-                model.to_path_buf(),
-                AnyEstimator::Teaser(teaser),
-            )?;
+            let teaser = AnyEstimator::new(EstimatorKind::Teaser, &config)?;
+            let pipeline =
+                learned_with(&config, (*extractor).clone(), model.to_path_buf(), teaser)?;
             let outcome = pipeline.run(src, tgt, &config)?;
             (outcome, config, "msvconv + teaser + icp", format!("{name}-msvconv"))
         }

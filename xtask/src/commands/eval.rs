@@ -8,14 +8,14 @@ use std::process::ExitCode;
 
 use anyhow::Context as _;
 use clap::{Args, ValueEnum};
+use msreg::{DescriptorChoice, DescriptorKind, EstimatorKind, NormalsTowards};
 use msreg_bench::datasets::{Dataset, LoadOptions};
+use msreg_bench::eval::plots::{Comparison, Method, methods_beside};
+use msreg_bench::eval::sweep::{self, Sweep};
+use msreg_bench::eval::{EvalConfig, Progress, Silent, run_with};
 use msreg_bench::metrics::SuccessThresholds;
 use msreg_bench::perturb::Perturbation;
 use msreg_bench::splits::Split;
-use xtask::eval::plots::{Comparison, Method, methods_beside};
-use xtask::eval::sweep::{self, Sweep};
-use xtask::eval::{EstimatorChoice, EvalConfig, run};
-use xtask::pipeline::{DescriptorChoice, NormalsTowards};
 
 /// Arguments of `eval`.
 #[derive(Debug, Args)]
@@ -30,14 +30,14 @@ pub(crate) struct EvalArgs {
     #[arg(long)]
     pairs: Option<PathBuf>,
     /// Descriptor.
-    #[arg(long, value_enum, default_value_t = DescriptorArg::Fpfh)]
-    descriptor: DescriptorArg,
+    #[arg(long, value_enum, default_value_t = DescriptorKind::Fpfh)]
+    descriptor: DescriptorKind,
     /// Weights of the learned descriptor (`--descriptor msvconv`).
     #[arg(long)]
     model: Option<PathBuf>,
     /// Robust estimator.
-    #[arg(long, value_enum, default_value_t = EstimatorArg::Ransac)]
-    estimator: EstimatorArg,
+    #[arg(long, value_enum, default_value_t = EstimatorKind::Ransac)]
+    estimator: EstimatorKind,
     /// Random points per cloud for FMR and matching.
     #[arg(long, default_value_t = 5000)]
     points: usize,
@@ -62,7 +62,7 @@ pub(crate) struct EvalArgs {
     max_rte_m: Option<f64>,
     /// Normal orientation (default: consistent over each surface, independent of the frame).
     #[arg(long, value_enum)]
-    normals_towards: Option<TowardsArg>,
+    normals_towards: Option<NormalsTowards>,
     /// Refine with point-to-plane ICP (not part of the paper's protocol).
     #[arg(long)]
     refine: bool,
@@ -151,36 +151,6 @@ enum DatasetArg {
     Pairs,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum DescriptorArg {
-    /// Fast Point Feature Histograms.
-    Fpfh,
-    /// The learned MS-SVConv descriptor (from --model, or the shipped indoor model).
-    Msvconv,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum EstimatorArg {
-    /// Feature-matching RANSAC.
-    Ransac,
-    /// TEASER (the paper's settings).
-    Teaser,
-    /// Fast Global Registration.
-    Fgr,
-    /// SC²-PCR (second-order spatial compatibility), for low overlap.
-    Sc2,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum TowardsArg {
-    /// The origin of each cloud's frame.
-    Origin,
-    /// Each cloud's centroid.
-    Centroid,
-    /// Propagated over the surface, each part facing the centroid (frame-independent).
-    Consistent,
-}
-
 fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
     let dataset = match args.dataset {
         DatasetArg::ThreeDMatch => Dataset::ThreeDMatch,
@@ -192,16 +162,10 @@ fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
         DatasetArg::Scans => Dataset::Scans,
         DatasetArg::Pairs => Dataset::Pairs,
     };
-    let estimator = match args.estimator {
-        EstimatorArg::Ransac => EstimatorChoice::Ransac,
-        EstimatorArg::Teaser => EstimatorChoice::Teaser,
-        EstimatorArg::Fgr => EstimatorChoice::Fgr,
-        EstimatorArg::Sc2 => EstimatorChoice::Sc2,
-    };
-    let mut c = EvalConfig::paper(dataset, &args.root, estimator, &args.out);
+    let mut c = EvalConfig::paper(dataset, &args.root, args.estimator, &args.out);
     c.descriptor = match args.descriptor {
-        DescriptorArg::Fpfh => DescriptorChoice::Fpfh,
-        DescriptorArg::Msvconv => {
+        DescriptorKind::Fpfh => DescriptorChoice::Fpfh,
+        DescriptorKind::Msvconv => {
             DescriptorChoice::Msvconv { model: super::model_or_default(args.model.as_deref()) }
         }
     };
@@ -224,11 +188,7 @@ fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
         translation_m: args.max_rte_m.unwrap_or(d.translation_m),
     };
     if let Some(t) = args.normals_towards {
-        c.normals_towards = match t {
-            TowardsArg::Origin => NormalsTowards::Origin,
-            TowardsArg::Centroid => NormalsTowards::Centroid,
-            TowardsArg::Consistent => NormalsTowards::Consistent,
-        };
+        c.normals_towards = t;
     }
     c.refine = args.refine;
     c.knn = args.knn;
@@ -246,7 +206,6 @@ fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
     let stem = stem(&c);
     c.json_path = args.json.clone().unwrap_or_else(|| args.out.join(format!("{stem}.jsonl")));
     c.cache_dir = args.out.join("cache");
-    c.progress = !args.quiet;
     Ok(c)
 }
 
@@ -263,6 +222,36 @@ fn method_label(c: &EvalConfig) -> String {
     format!("{}{knn}-{}{icp}", c.descriptor.label(), c.estimator.name())
 }
 
+/// A progress bar on stderr, unless `--quiet`.
+fn progress(args: &EvalArgs) -> Box<dyn Progress> {
+    if args.quiet { Box::new(Silent) } else { Box::new(Bar(indicatif::ProgressBar::hidden())) }
+}
+
+/// `indicatif`'s bar behind the engine's [`Progress`].
+struct Bar(indicatif::ProgressBar);
+
+impl Progress for Bar {
+    fn start(&self, pairs: usize) {
+        self.0.set_length(pairs as u64);
+        self.0.set_position(0);
+        self.0.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+        if let Ok(style) = indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} pairs  elapsed {elapsed_precise}  ETA {eta_precise}",
+        ) {
+            self.0.set_style(style);
+        }
+        self.0.reset_elapsed();
+    }
+
+    fn pair_done(&self) {
+        self.0.inc(1);
+    }
+
+    fn finish(&self) {
+        self.0.finish_and_clear();
+    }
+}
+
 /// The default name of a run's files: `<dataset>-<root folder>-<method>`.
 fn stem(c: &EvalConfig) -> String {
     data_prefix(c) + &method_label(c)
@@ -273,7 +262,7 @@ pub(crate) fn run_command(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     if let Some(spec) = &args.sweep {
         return run_sweep_command(args, &c, &Sweep::parse(spec)?);
     }
-    let report = run(&c)?;
+    let report = run_with(&c, progress(args).as_ref())?;
     let stem = stem(&c);
     let md_path = args.markdown.clone().unwrap_or_else(|| args.out.join(format!("{stem}.md")));
     if let Some(dir) = md_path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -325,7 +314,7 @@ fn run_sweep_command(args: &EvalArgs, c: &EvalConfig, sweep: &Sweep) -> anyhow::
     if !c.perturbations.is_empty() {
         method = format!("{method}-{}", c.perturbation_label().replace([':', '+', '.'], "_"));
     }
-    let mine = sweep::run_sweep(c, sweep, &dir, &method)?;
+    let mine = sweep::run_sweep(c, sweep, &dir, &method, progress(args).as_ref())?;
     let methods = sweep::gather(&dir)?;
     let table = sweep::table(sweep, &methods);
     println!("{table}");

@@ -17,15 +17,15 @@ pub(crate) fn run() -> anyhow::Result<ExitCode> {
     let png = super::project_root().join("fixtures/render/synthetic-pair.png");
     let parent = png.parent().unwrap_or(&dir);
     std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
-    msreg_bench::render::save_png(&xtask::fixtures::synthetic_render()?, &png)?;
+    msreg_bench::render::save_png(&msreg_bench::fixtures::synthetic_render()?, &png)?;
     println!("wrote {}", png.display());
     Ok(ExitCode::SUCCESS)
 }
 
-/// The demo scan pair of seed [`xtask::fixtures::SYNTHETIC_PAIR_SEED`], voxelised at [`xtask::fixtures::SYNTHETIC_PAIR_VOXEL_M`].
+/// The demo scan pair of seed [`msreg_bench::fixtures::SYNTHETIC_PAIR_SEED`], voxelised at [`msreg_bench::fixtures::SYNTHETIC_PAIR_VOXEL_M`].
 fn write_synthetic_pair(dir: &Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let pair = xtask::fixtures::synthetic_pair()?;
+    let pair = msreg_bench::fixtures::synthetic_pair()?;
     write_ply(&dir.join("src.ply"), &pair.src)?;
     write_ply(&dir.join("tgt.ply"), &pair.tgt)?;
     let text: String = std::iter::once(

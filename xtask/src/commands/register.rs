@@ -1,25 +1,20 @@
-//! `cargo xtask register SRC TGT`: register two files with the classical pipeline, the robust
-//! estimator chosen by `--estimator ransac|teaser|fgr` (TEASER's parameters as flags).
+//! `cargo xtask register SRC TGT`: register two files through `msreg::Registration` (the
+//! one-call API), the robust estimator chosen by `--estimator` (TEASER's parameters as flags).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::{Args, ValueEnum};
+use msreg::{
+    DescriptorChoice, DescriptorKind, EstimatorKind, NormalsTowards, Registration, evaluate,
+};
 use msreg_bench::render::{RegistrationView, RenderConfig, render_registration, save_png};
 use msreg_geometry::io::{read_cloud, read_transform, write_ply};
-use msreg_geometry::ports::{DescriptorExtractor as _, RobustEstimator as _};
+use msreg_geometry::ports::DescriptorExtractor as _;
 use msreg_geometry::transform::matrix_rows;
-use msreg_model::MsSvConvExtractor;
-use msreg_robust::{
-    Fgr, FgrConfig, MaxCliqueMode, RotationTimGraph, Sc2, Sc2Config, ScaleMode, Teaser,
-    TeaserConfig,
-};
+use msreg_robust::{MaxCliqueMode, RotationTimGraph, ScaleMode, TeaserConfig};
 use serde_json::json;
-use xtask::pipeline::{
-    AnyEstimator, DescribeAt, NormalsTowards, PipelineConfig, auto_base_voxel, classical_ransac,
-    classical_with, evaluate, learned_with,
-};
 
 /// Arguments of `register`.
 #[derive(Debug, Args)]
@@ -35,15 +30,15 @@ pub(crate) struct RegisterArgs {
     #[arg(long)]
     voxel: Option<f32>,
     /// Descriptor.
-    #[arg(long, value_enum, default_value_t = Descriptor::Fpfh)]
-    descriptor: Descriptor,
+    #[arg(long, value_enum, default_value_t = DescriptorKind::Fpfh)]
+    descriptor: DescriptorKind,
     /// MS-SVConv model file (safetensors written by msreg), for `--descriptor msvconv`
     /// (default: the shipped indoor model, models/msvconv-indoor-w025.safetensors).
     #[arg(long)]
     model: Option<PathBuf>,
     /// Robust estimator.
-    #[arg(long, value_enum, default_value_t = Estimator::Ransac)]
-    estimator: Estimator,
+    #[arg(long, value_enum, default_value_t = EstimatorKind::Ransac)]
+    estimator: EstimatorKind,
     /// TEASER parameters (used with `--estimator teaser`).
     #[command(flatten)]
     teaser: TeaserArgs,
@@ -53,8 +48,8 @@ pub(crate) struct RegisterArgs {
     /// Which way normals point: consistently over each surface (independent of the frame a
     /// file is stored in), to the origin of each file's frame (the sensor, for scans stored
     /// in their sensor frame) or to each cloud's centroid.
-    #[arg(long, value_enum, default_value_t = Towards::Consistent)]
-    normals_towards: Towards,
+    #[arg(long, value_enum, default_value_t = NormalsTowards::Consistent)]
+    normals_towards: NormalsTowards,
     /// Ground truth: a text file with the 4x4 matrix T_tgt_from_src (`#` lines ignored).
     #[arg(long)]
     gt: Option<PathBuf>,
@@ -81,10 +76,12 @@ pub(crate) struct RegisterArgs {
 }
 
 /// TEASER's parameters as flags; defaults are the paper's evaluation settings
-/// (`TeaserConfig::paper_3dmatch`) except the noise bound, which follows the data's scale.
-#[derive(Debug, Args)]
+/// (`msreg::estimator::teaser_config`: `TeaserConfig::paper_3dmatch` with the noise bound
+/// scaled to the data), the same as `eval` and `demo` use.
+#[derive(Debug, Clone, Args)]
 struct TeaserArgs {
-    /// TEASER noise bound β₀, metres (default: the FPFH voxel, 5 cm at 3DMatch's 2.5 cm).
+    /// TEASER noise bound β₀, metres (default: 0.1 scaled by voxel / 0.025, the paper's 10 cm
+    /// at 3DMatch's 2.5 cm).
     #[arg(long)]
     noise_bound: Option<f64>,
     /// TEASER cbar2 (squared ratio of the admissible residual to the noise bound).
@@ -114,9 +111,10 @@ struct TeaserArgs {
 }
 
 impl TeaserArgs {
-    fn config(&self, default_noise_bound_m: f64) -> TeaserConfig {
+    /// `defaults` (the pipeline's at the pair's voxel) with these flags applied.
+    fn apply(&self, defaults: TeaserConfig) -> TeaserConfig {
         TeaserConfig {
-            noise_bound_m: self.noise_bound.unwrap_or(default_noise_bound_m),
+            noise_bound_m: self.noise_bound.unwrap_or(defaults.noise_bound_m),
             cbar2: self.cbar2,
             scale: if self.estimate_scale { ScaleMode::Estimate } else { ScaleMode::Known },
             max_clique: match self.max_clique {
@@ -152,37 +150,6 @@ enum TimGraph {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum Descriptor {
-    /// Fast Point Feature Histograms (33-d).
-    Fpfh,
-    /// The learned MS-SVConv descriptor (32-d), from `--model` or the shipped indoor model.
-    Msvconv,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum Estimator {
-    /// Feature-matching RANSAC with edge-length and distance checks.
-    Ransac,
-    /// TEASER: max clique, GNC-TLS rotation, adaptive-voting translation.
-    Teaser,
-    /// Fast Global Registration (Geman–McClure IRLS, TP3D's schedule).
-    Fgr,
-    /// SC²-PCR: seeds and consensus by second-order spatial compatibility (low overlap); the
-    /// paper's 3DMatch lengths scaled by `--voxel` / 0.025.
-    Sc2,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum Towards {
-    /// The origin of the cloud's frame (the sensor, for scans in their sensor frame).
-    Origin,
-    /// The cloud's centroid.
-    Centroid,
-    /// Propagated over the surface, each part facing the centroid (frame-independent).
-    Consistent,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Refine {
     /// Keep the robust estimate.
     None,
@@ -197,63 +164,20 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
     let gt = args.gt.as_deref().map(read_transform).transpose()?;
     let load_s = start.elapsed().as_secs_f64();
 
-    let learned = match args.descriptor {
-        Descriptor::Fpfh => None,
-        Descriptor::Msvconv => {
-            let model = super::model_or_default(args.model.as_deref());
-            Some((load_extractor(&model, args.voxel)?, model))
-        }
-    };
-    let (base_voxel_m, voxel_auto) = match (args.voxel, &learned) {
-        (None, Some((extractor, _))) => (extractor.model().config().grid_sizes_m[0] as f32, false),
-        (Some(v), _) => {
-            anyhow::ensure!(
-                v.is_finite() && v > 0.0,
-                "--voxel must be a positive length in metres, got {v}"
-            );
-            (v, false)
-        }
-        (None, None) => {
-            let probe = PipelineConfig::for_base_voxel(1.0, args.seed);
-            let v = auto_base_voxel(&src, probe.fpfh_voxel_factor)?
-                .max(auto_base_voxel(&tgt, probe.fpfh_voxel_factor)?);
-            tracing::info!(voxel_m = v, "no --voxel given: chose a base voxel from the data");
-            (v, true)
-        }
-    };
-    let mut config = PipelineConfig::for_base_voxel(base_voxel_m, args.seed);
-    config.refine = args.refine == Refine::Icp;
-    config.max_match_points = args.max_points;
-    config.min_inliers = args.min_inliers;
-    config.normals_towards = match args.normals_towards {
-        Towards::Origin => NormalsTowards::Origin,
-        Towards::Centroid => NormalsTowards::Centroid,
-        Towards::Consistent => NormalsTowards::Consistent,
-    };
-    // RANSAC's and FGR's inlier distance, 1.5 FPFH voxels.
-    let inlier_distance_m = f64::from(config.ransac_distance_voxels * config.fpfh_voxel_m());
-    let estimator = match args.estimator {
-        Estimator::Ransac => AnyEstimator::Ransac(classical_ransac(&config)?),
-        Estimator::Teaser => {
-            AnyEstimator::Teaser(Teaser::new(args.teaser.config(f64::from(config.fpfh_voxel_m())))?)
-        }
-        Estimator::Fgr => {
-            AnyEstimator::Fgr(Fgr::new(FgrConfig { inlier_distance_m, ..FgrConfig::tp3d() })?)
-        }
-        Estimator::Sc2 => {
-            AnyEstimator::Sc2(Sc2::new(Sc2Config::scaled_to_voxel(f64::from(config.base_voxel_m)))?)
-        }
-    };
-    let estimator_name = estimator.name().to_string();
-    let pipeline = match learned {
-        None => classical_with(&config, estimator)?,
-        Some((extractor, model)) => {
-            config.describe_at = DescribeAt::BaseGrid;
-            learned_with(&config, extractor, model, estimator)?
-        }
-    };
-    let descriptor_name = pipeline.extractor.name().to_string();
-    let mut outcome = pipeline.run(&src, &tgt, &config)?;
+    let registration = builder(args).build()?;
+    if let Some(grid_m) = registration.descriptor().finest_grid_m() {
+        tracing::info!(
+            grid_m,
+            descriptor = registration.descriptor().fingerprint(),
+            "loaded the learned descriptor"
+        );
+    }
+    let estimator_name = args.estimator.name();
+    let descriptor_name = registration.descriptor().name().to_string();
+    let registered = registration.register(&src, &tgt)?;
+    let (config, voxel_auto) = (&registered.config, registered.voxel_from_data);
+    let base_voxel_m = config.base_voxel_m;
+    let mut outcome = registered.outcome.clone();
     outcome.timings.load = load_s;
     outcome.timings.total = start.elapsed().as_secs_f64();
 
@@ -311,23 +235,31 @@ pub(crate) fn run(args: &RegisterArgs) -> anyhow::Result<ExitCode> {
     Ok(if outcome.valid { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }
 
-/// The model at `path`, its grids rescaled so that the finest is `voxel` (`--voxel`) when given.
-fn load_extractor(path: &Path, voxel: Option<f32>) -> anyhow::Result<MsSvConvExtractor> {
-    let (mut extractor, file) = MsSvConvExtractor::from_file(path)?;
-    if let Some(v) = voxel {
-        anyhow::ensure!(
-            v.is_finite() && v > 0.0,
-            "--voxel must be a positive length in metres, got {v}"
-        );
-        extractor = extractor.with_finest_grid(f64::from(v))?;
+/// The one-call API configured by the flags: what a library user would write for the same
+/// run (the e2e tests check both give the same transform).
+pub(crate) fn builder(args: &RegisterArgs) -> msreg::RegistrationBuilder {
+    let descriptor = match args.descriptor {
+        DescriptorKind::Fpfh => DescriptorChoice::Fpfh,
+        DescriptorKind::Msvconv => {
+            DescriptorChoice::Msvconv { model: super::model_or_default(args.model.as_deref()) }
+        }
+    };
+    let teaser = args.teaser.clone();
+    let mut builder = Registration::builder()
+        .descriptor(descriptor)
+        .estimator(args.estimator)
+        .refine(args.refine == Refine::Icp)
+        .normals_towards(args.normals_towards)
+        .seed(args.seed)
+        .min_inliers(args.min_inliers)
+        .teaser(move |defaults| teaser.apply(defaults));
+    if let Some(v) = args.voxel {
+        builder = builder.voxel_m(v);
     }
-    tracing::info!(
-        model = %path.display(),
-        name = file.config.name,
-        grids_m = ?extractor.model().config().grid_sizes_m,
-        "loaded the learned descriptor"
-    );
-    Ok(extractor)
+    if let Some(n) = args.max_points {
+        builder = builder.max_match_points(n);
+    }
+    builder
 }
 
 fn print_human(src: &Path, tgt: &Path, report: &serde_json::Value) {

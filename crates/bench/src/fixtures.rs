@@ -1,8 +1,8 @@
 //! The synthetic fixtures committed under `fixtures/`, defined once so that the generator
 //! (`cargo xtask fixtures`) and the golden tests agree.
 
+use crate::render::{RegistrationView, RenderConfig, render_registration};
 use image::RgbImage;
-use msreg_bench::render::{RegistrationView, RenderConfig, render_registration};
 use msreg_geometry::synthetic::{ScanPair, demo_pair};
 use msreg_geometry::voxel::{VoxelMode, voxelize};
 use nalgebra::{Isometry3, Vector3};
@@ -17,7 +17,7 @@ pub const SYNTHETIC_PAIR_VOXEL_M: f32 = 0.04;
 ///
 /// # Errors
 /// Only if the synthetic scene cannot be scanned (a bug).
-pub fn synthetic_pair() -> anyhow::Result<ScanPair> {
+pub fn synthetic_pair() -> crate::Result<ScanPair> {
     let pair = demo_pair(SYNTHETIC_PAIR_SEED)?;
     let thin = |c| voxelize(c, SYNTHETIC_PAIR_VOXEL_M, VoxelMode::Representative).map(|v| v.cloud);
     Ok(ScanPair {
@@ -32,7 +32,7 @@ pub fn synthetic_pair() -> anyhow::Result<ScanPair> {
 ///
 /// # Errors
 /// Only if the fixture pair cannot be made or drawn (a bug).
-pub fn synthetic_render() -> anyhow::Result<RgbImage> {
+pub fn synthetic_render() -> crate::Result<RgbImage> {
     let pair = synthetic_pair()?;
     let nudge = Isometry3::new(Vector3::new(0.1, 0.0, 0.0), Vector3::z() * 5f64.to_radians());
     let view = RegistrationView {
@@ -48,5 +48,5 @@ pub fn synthetic_render() -> anyhow::Result<RgbImage> {
         point_radius_px: 0,
         text_scale: 1,
     };
-    Ok(render_registration(&view, &config)?)
+    render_registration(&view, &config)
 }

@@ -9,11 +9,11 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context as _;
+use crate::error::ResultExt as _;
 use msreg_geometry::{Descriptors, PointCloud};
 use nalgebra::{Point3, Vector3};
 
-use crate::pipeline::Prepared;
+use msreg::Prepared;
 
 const MAGIC: &[u8; 8] = b"MSREGFR1";
 
@@ -37,12 +37,14 @@ pub fn path_for(dir: &Path, key: &str) -> PathBuf {
     dir.join(format!("{:016x}.frag", fnv1a64(key)))
 }
 
-fn put_u32(out: &mut Vec<u8>, v: usize) -> anyhow::Result<()> {
-    out.extend_from_slice(&u32::try_from(v).context("cache: count exceeds u32")?.to_le_bytes());
+fn put_u32(out: &mut Vec<u8>, v: usize) -> crate::Result<()> {
+    out.extend_from_slice(
+        &u32::try_from(v).ok().context("cache: count exceeds u32")?.to_le_bytes(),
+    );
     Ok(())
 }
 
-fn put_cloud(out: &mut Vec<u8>, cloud: &PointCloud) -> anyhow::Result<()> {
+fn put_cloud(out: &mut Vec<u8>, cloud: &PointCloud) -> crate::Result<()> {
     put_u32(out, cloud.len())?;
     for p in cloud.positions() {
         for v in [p.x, p.y, p.z] {
@@ -62,7 +64,7 @@ fn put_cloud(out: &mut Vec<u8>, cloud: &PointCloud) -> anyhow::Result<()> {
 ///
 /// # Errors
 /// If the folder cannot be created or the file written.
-pub fn store(dir: &Path, key: &str, fragment: &CachedFragment) -> anyhow::Result<()> {
+pub fn store(dir: &Path, key: &str, fragment: &CachedFragment) -> crate::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut out = Vec::new();
     out.extend_from_slice(MAGIC);

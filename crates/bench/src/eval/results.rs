@@ -10,8 +10,8 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-use anyhow::Context as _;
-use msreg_bench::report::PairResult;
+use crate::error::ResultExt as _;
+use crate::report::PairResult;
 
 #[derive(serde::Serialize, serde::Deserialize)]
 struct Line {
@@ -27,7 +27,7 @@ pub type Finished = HashMap<(String, String), PairResult>;
 ///
 /// # Errors
 /// If the file exists but cannot be read.
-pub fn read_finished(path: &Path, fingerprint: &str) -> anyhow::Result<(Finished, usize)> {
+pub fn read_finished(path: &Path, fingerprint: &str) -> crate::Result<(Finished, usize)> {
     let text = match std::fs::read_to_string(path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((HashMap::new(), 0)),
@@ -52,7 +52,7 @@ pub fn read_finished(path: &Path, fingerprint: &str) -> anyhow::Result<(Finished
 ///
 /// # Errors
 /// If the file exists but cannot be read.
-pub fn read_latest_run(path: &Path) -> anyhow::Result<Vec<PairResult>> {
+pub fn read_latest_run(path: &Path) -> crate::Result<Vec<PairResult>> {
     let text = match std::fs::read_to_string(path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
@@ -83,7 +83,7 @@ impl ResultWriter {
     ///
     /// # Errors
     /// If the file cannot be opened.
-    pub fn open(path: &Path, fingerprint: &str) -> anyhow::Result<Self> {
+    pub fn open(path: &Path, fingerprint: &str) -> crate::Result<Self> {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         }
@@ -108,10 +108,11 @@ impl ResultWriter {
     ///
     /// # Errors
     /// If it cannot be serialised or written.
-    pub fn append(&self, result: &PairResult) -> anyhow::Result<()> {
+    pub fn append(&self, result: &PairResult) -> crate::Result<()> {
         let line =
             serde_json::to_string(&Line { run: self.fingerprint.clone(), result: result.clone() })?;
-        let mut file = self.file.lock().map_err(|_| anyhow::anyhow!("result writer poisoned"))?;
+        let mut file =
+            self.file.lock().map_err(|_| crate::Error::Eval("result writer poisoned".into()))?;
         writeln!(file, "{line}").with_context(|| format!("writing {}", self.path.display()))?;
         file.flush()?;
         Ok(())
@@ -120,7 +121,7 @@ impl ResultWriter {
 
 #[cfg(test)]
 mod tests {
-    use msreg_bench::metrics::StageTimes;
+    use crate::metrics::StageTimes;
 
     use super::*;
 

@@ -1,12 +1,12 @@
-//! `cargo xtask eval`'s engine: every pair of a dataset through describe → FMR → match →
+//! The evaluation engine (`cargo xtask eval`): every pair of a dataset through describe → FMR → match →
 //! estimate (→ refine) → metrics, with the descriptor cache, resumable JSON-lines results, the
 //! per-scene table, and the comparison charts of [`plots`] (../shared/SPEC.md §4.1).
 //!
 //! Per pair, on the clouds the loader returns:
-//! 1. each fragment is voxelised with normals and described ([`crate::pipeline::prepare`],
+//! 1. each fragment is voxelised with normals and described ([`msreg::prepare`],
 //!    the chosen [`AnyDescriptor`]), or read from the [`cache`];
 //! 2. **FMR**: `num_points` random points per cloud, mutual nearest neighbours in descriptor
-//!    space, inlier ratio at τ1 ([`msreg_bench::metrics::pair_match_stats`]);
+//!    space, inlier ratio at τ1 ([`crate::metrics::pair_match_stats`]);
 //! 3. the matcher draws the same subsets (same seed and sampling), so the estimator runs on
 //!    exactly the FMR matches, as in the paper;
 //! 4. RRE / RTE / success, the SRE on the sampled source points, and the official RR error
@@ -21,61 +21,31 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::Context as _;
-use msreg_bench::datasets::{self, Dataset, EvalPair, Fragment, LoadOptions, PairList};
-use msreg_bench::metrics::{
+use crate::datasets::{self, Dataset, EvalPair, Fragment, LoadOptions, PairList};
+use crate::error::ResultExt as _;
+use crate::metrics::{
     FmrConfig, StageTimes, SuccessThresholds, information_error, pair_match_stats,
     registration_errors, scaled_registration_error,
 };
-use msreg_bench::perturb::{PerturbConfig, Perturbation, perturb_pair};
-use msreg_bench::report::{PairResult, Summary, SummaryConfig, render_markdown, summarize};
-use msreg_bench::splits::{Split, TrainingScans};
-use msreg_geometry::matcher::{KnnConfig, KnnMatcher, MatcherConfig, MutualMatcher};
-use msreg_geometry::ports::{
-    DescriptorExtractor as _, FeatureMatcher as _, Refiner as _, RobustEstimator as _,
-};
+use crate::perturb::{PerturbConfig, Perturbation, perturb_pair};
+use crate::report::{PairResult, Summary, SummaryConfig, render_markdown, summarize};
+use crate::splits::{Split, TrainingScans};
+use msreg_geometry::PointCloud;
 use msreg_geometry::transform::matrix_rows;
-use msreg_geometry::{MatchedPoints, PointCloud};
-use msreg_robust::{Fgr, FgrConfig, Icp, IcpConfig, Sc2, Sc2Config, Teaser, TeaserConfig};
+use msreg_robust::Teaser;
 use nalgebra::{Isometry3, Point3};
 use rand::SeedableRng as _;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use crate::pipeline::{
-    AnyDescriptor, AnyEstimator, DescribeAt, DescriptorChoice, NormalsTowards, PipelineConfig,
-    Prepared, auto_base_voxel, classical_ransac, prepare,
-};
 use cache::CachedFragment;
+use msreg::estimator::teaser_config;
+use msreg::pipeline::configured;
+use msreg::{
+    AnyDescriptor, AnyEstimator, ConfigurablePipeline, DescribeAt, DescriptorChoice, EstimatorKind,
+    NormalsTowards, PipelineConfig, auto_base_voxel, prepare,
+};
 use results::{ResultWriter, read_finished};
-
-/// Correspondences kept by `--knn`: what SC²-PCR's paper solves per pair.
-pub const KNN_MAX_CORRESPONDENCES: usize = 5000;
-
-/// The robust estimator of an evaluation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum EstimatorChoice {
-    /// Feature-matching RANSAC (1.5 FPFH voxels, edge-length and distance checks).
-    Ransac,
-    /// TEASER with the paper's settings (SPEC §4.2), the noise bound scaled to the data.
-    Teaser,
-    /// Fast Global Registration, TP3D's schedule.
-    Fgr,
-    /// SC²-PCR, the paper's 3DMatch settings scaled to the base voxel.
-    Sc2,
-}
-
-impl EstimatorChoice {
-    /// The CLI name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Ransac => "ransac",
-            Self::Teaser => "teaser",
-            Self::Fgr => "fgr",
-            Self::Sc2 => "sc2",
-        }
-    }
-}
 
 /// Everything an evaluation run depends on.
 #[derive(Debug, Clone, PartialEq)]
@@ -89,7 +59,7 @@ pub struct EvalConfig {
     /// The descriptor.
     pub descriptor: DescriptorChoice,
     /// The estimator.
-    pub estimator: EstimatorChoice,
+    pub estimator: EstimatorKind,
     /// Base voxel, metres; `None`: the dataset's default, else chosen per pair from the data.
     pub base_voxel_m: Option<f32>,
     /// Random points per cloud for FMR and matching (5000 in the paper).
@@ -114,7 +84,7 @@ pub struct EvalConfig {
     /// Seed of every random choice.
     pub seed: u64,
     /// Applied to every pair, in order, before it is evaluated (the robustness harness,
-    /// [`msreg_bench::perturb`]); the ground truth follows them exactly.
+    /// [`crate::perturb`]); the ground truth follows them exactly.
     pub perturbations: Vec<Perturbation>,
     /// The held-out split: when set, a pair with a cloud outside its `test` group, or one the
     /// model trained on, is refused before anything is evaluated.
@@ -127,19 +97,12 @@ pub struct EvalConfig {
     pub cache_dir: PathBuf,
     /// The per-pair JSON-lines file (appended, and read back to resume).
     pub json_path: PathBuf,
-    /// Draw a progress bar on stderr.
-    pub progress: bool,
 }
 
 impl EvalConfig {
     /// The paper's protocol on `dataset` at `root`, FPFH + `estimator`, writing under
     /// `out_dir` (`pairs.jsonl`, `cache/`).
-    pub fn paper(
-        dataset: Dataset,
-        root: &Path,
-        estimator: EstimatorChoice,
-        out_dir: &Path,
-    ) -> Self {
+    pub fn paper(dataset: Dataset, root: &Path, estimator: EstimatorKind, out_dir: &Path) -> Self {
         Self {
             dataset,
             root: root.to_path_buf(),
@@ -149,7 +112,7 @@ impl EvalConfig {
             base_voxel_m: None,
             num_points: 5000,
             tau1_m: 0.1,
-            tau2: msreg_bench::metrics::PAPER_INLIER_RATIO_THRESHOLD,
+            tau2: crate::metrics::PAPER_INLIER_RATIO_THRESHOLD,
             tau2_curve: (0..=20).map(|i| f64::from(i) * 0.01).collect(),
             thresholds: dataset.thresholds(),
             // Frame-independent: a benchmark's files need not be in their sensor's frame
@@ -165,7 +128,6 @@ impl EvalConfig {
             max_pairs: None,
             cache_dir: out_dir.join("cache"),
             json_path: out_dir.join("pairs.jsonl"),
-            progress: false,
         }
     }
 
@@ -206,6 +168,24 @@ impl EvalConfig {
     }
 }
 
+/// Told how a run advances (a progress bar, a log line). Every method defaults to nothing.
+pub trait Progress: Sync {
+    /// The run starts, with `pairs` pairs to evaluate (resumed ones not counted).
+    fn start(&self, pairs: usize) {
+        let _ = pairs;
+    }
+    /// One pair is done (evaluated or failed).
+    fn pair_done(&self) {}
+    /// The run is over.
+    fn finish(&self) {}
+}
+
+/// A [`Progress`] that reports nothing.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Silent;
+
+impl Progress for Silent {}
+
 /// What a run produced.
 #[derive(Debug, Clone)]
 pub struct EvalReport {
@@ -230,9 +210,17 @@ pub struct EvalReport {
 /// # Errors
 /// If the dataset cannot be loaded, the descriptor is unavailable, or the results file cannot
 /// be written. A pair that fails is reported in [`EvalReport::failed`], not an error.
-pub fn run(config: &EvalConfig) -> anyhow::Result<EvalReport> {
-    anyhow::ensure!(config.num_points > 0, "--points must be positive");
-    anyhow::ensure!(config.jobs > 0, "--jobs must be positive");
+pub fn run(config: &EvalConfig) -> crate::Result<EvalReport> {
+    run_with(config, &Silent)
+}
+
+/// [`run`], telling `progress` as pairs finish.
+///
+/// # Errors
+/// As [`run`].
+pub fn run_with(config: &EvalConfig, progress: &dyn Progress) -> crate::Result<EvalReport> {
+    crate::error::ensure!(config.num_points > 0, "--points must be positive");
+    crate::error::ensure!(config.jobs > 0, "--jobs must be positive");
     // Loaded once (and before any work, so that a missing model fails fast); each pair
     // rescales it to its base voxel.
     let descriptor = AnyDescriptor::new(
@@ -265,7 +253,7 @@ pub fn run(config: &EvalConfig) -> anyhow::Result<EvalReport> {
     }
 
     let writer = ResultWriter::open(&config.json_path, &fingerprint)?;
-    let bar = progress_bar(pending.len(), config.progress);
+    progress.start(pending.len());
     let mut failed = Vec::new();
     // At most `jobs` pairs in flight bounds memory; each pair parallelises inside.
     for chunk in pending.chunks(config.jobs) {
@@ -279,10 +267,10 @@ pub fn run(config: &EvalConfig) -> anyhow::Result<EvalReport> {
                 if let Ok(result) = &outcome {
                     writer.append(result)?;
                 }
-                bar.inc(1);
-                anyhow::Ok((*pair, outcome))
+                progress.pair_done();
+                Ok::<_, crate::Error>((*pair, outcome))
             })
-            .collect::<anyhow::Result<_>>()?;
+            .collect::<crate::Result<_>>()?;
         for (pair, outcome) in outcomes {
             match outcome {
                 Ok(result) => {
@@ -295,7 +283,7 @@ pub fn run(config: &EvalConfig) -> anyhow::Result<EvalReport> {
             }
         }
     }
-    bar.finish_and_clear();
+    progress.finish();
 
     let results: Vec<PairResult> = pairs.iter().filter_map(|p| done.remove(&key(p))).collect();
     let title = format!(
@@ -318,7 +306,7 @@ pub fn run(config: &EvalConfig) -> anyhow::Result<EvalReport> {
 /// The scans the learned model trained on, from its provenance (none for FPFH). Its
 /// `training_data` paths are relative to where the training ran: the working directory, as
 /// for the shipped models run from the repository root.
-fn training_scans(descriptor: &DescriptorChoice) -> anyhow::Result<TrainingScans> {
+fn training_scans(descriptor: &DescriptorChoice) -> crate::Result<TrainingScans> {
     let Some(model) = descriptor.model() else { return Ok(TrainingScans::default()) };
     let file = msreg_model::model_file::read_model_file(model, &candle_core::Device::Cpu)
         .with_context(|| format!("reading the provenance of {}", model.display()))?;
@@ -331,7 +319,7 @@ fn check_held_out(
     pairs: &[&EvalPair],
     split: Option<&Split>,
     training: &TrainingScans,
-) -> anyhow::Result<()> {
+) -> crate::Result<()> {
     let Some(split) = split else { return Ok(()) };
     let refused: Vec<String> = pairs
         .iter()
@@ -342,7 +330,7 @@ fn check_held_out(
             Some(format!("{}/{}: {why}", p.scene, p.pair_id))
         })
         .collect();
-    anyhow::ensure!(
+    crate::error::ensure!(
         refused.is_empty(),
         "{} of {} pairs are not held out under split {} (leave out --split for a transductive \
          run, whose seen pairs are marked):\n  {}",
@@ -354,26 +342,13 @@ fn check_held_out(
     Ok(())
 }
 
-fn progress_bar(len: usize, visible: bool) -> indicatif::ProgressBar {
-    if !visible {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(len as u64);
-    if let Ok(style) = indicatif::ProgressStyle::with_template(
-        "{bar:40} {pos}/{len} pairs  elapsed {elapsed_precise}  ETA {eta_precise}",
-    ) {
-        bar.set_style(style);
-    }
-    bar
-}
-
 fn report(
     title: &str,
     list: &PairList,
     results: &[PairResult],
     failed: &[(String, String)],
     config: &EvalConfig,
-) -> anyhow::Result<(Option<Summary>, String, SummaryConfig)> {
+) -> crate::Result<(Option<Summary>, String, SummaryConfig)> {
     let mut skipped_per_scene = BTreeMap::new();
     for s in &list.skipped {
         *skipped_per_scene.entry(s.scene.clone()).or_insert(0) += 1;
@@ -438,11 +413,11 @@ fn base_voxel(
     pair: &EvalPair,
     config: &EvalConfig,
     descriptor: &AnyDescriptor,
-) -> anyhow::Result<f32> {
+) -> crate::Result<f32> {
     // The learned descriptor brings its own finest grid; --voxel still overrides it.
     let model_grid = descriptor.finest_grid_m().map(|g| g as f32);
     if let Some(v) = config.base_voxel_m.or(model_grid).or(config.dataset.default_base_voxel_m()) {
-        anyhow::ensure!(v.is_finite() && v > 0.0, "the base voxel must be positive, got {v}");
+        crate::error::ensure!(v.is_finite() && v > 0.0, "the base voxel must be positive, got {v}");
         return Ok(v);
     }
     let factor = PipelineConfig::for_base_voxel(1.0, 0).fpfh_voxel_factor;
@@ -457,34 +432,31 @@ fn pipeline_config(config: &EvalConfig, base_voxel_m: f32) -> PipelineConfig {
     p.normals_towards = config.normals_towards;
     p.refine = config.refine;
     p.max_match_points = Some(config.num_points);
+    p.knn = config.knn;
+    // The paper's protocol: the estimator sees the FMR matches of `num_points` random points
+    // of the described cloud, not one point per FPFH voxel as `register` matches.
+    p.match_voxel_factor = None;
     if matches!(config.descriptor, DescriptorChoice::Msvconv { .. }) {
         p.describe_at = DescribeAt::BaseGrid;
     }
     p
 }
 
-/// The prepared cloud the descriptor sees (and the matches live on).
-fn described_cloud<'a>(prepared: &'a Prepared, p: &PipelineConfig) -> &'a PointCloud {
-    match p.describe_at {
-        DescribeAt::FpfhGrid => &prepared.coarse,
-        DescribeAt::BaseGrid => &prepared.fine,
-    }
-}
-
-fn estimator(config: &EvalConfig, p: &PipelineConfig) -> anyhow::Result<AnyEstimator> {
-    Ok(match config.estimator {
-        EstimatorChoice::Ransac => AnyEstimator::Ransac(classical_ransac(p)?),
-        EstimatorChoice::Teaser => AnyEstimator::Teaser(Teaser::new(TeaserConfig {
-            noise_bound_m: config.noise_bound_m.unwrap_or_else(|| p.teaser_noise_bound_m()),
-            ..TeaserConfig::paper_3dmatch()
-        })?),
-        EstimatorChoice::Fgr => AnyEstimator::Fgr(Fgr::new(FgrConfig {
-            inlier_distance_m: f64::from(p.ransac_distance_voxels * p.fpfh_voxel_m()),
-            ..FgrConfig::tp3d()
-        })?),
-        EstimatorChoice::Sc2 => {
-            AnyEstimator::Sc2(Sc2::new(Sc2Config::scaled_to_voxel(f64::from(p.base_voxel_m)))?)
+/// The pipeline of one pair: `register`'s stages and defaults, TEASER's bound from
+/// `--noise-bound` when given.
+fn pipeline(
+    config: &EvalConfig,
+    p: &PipelineConfig,
+    descriptor: AnyDescriptor,
+) -> crate::Result<ConfigurablePipeline> {
+    let pipeline = configured(p, descriptor, config.estimator)?;
+    Ok(match (config.estimator, config.noise_bound_m) {
+        (EstimatorKind::Teaser, Some(noise_bound_m)) => {
+            pipeline.with_estimator(AnyEstimator::Teaser(Teaser::new(
+                msreg_robust::TeaserConfig { noise_bound_m, ..teaser_config(p) },
+            )?))
         }
+        _ => pipeline,
     })
 }
 
@@ -523,9 +495,9 @@ fn describe(
     fragment: &Fragment,
     config: &EvalConfig,
     p: &PipelineConfig,
-    descriptor: &AnyDescriptor,
-) -> anyhow::Result<Described> {
-    let key = cache_key(config, fragment, p, descriptor);
+    pipeline: &ConfigurablePipeline,
+) -> crate::Result<Described> {
+    let key = cache_key(config, fragment, p, &pipeline.extractor);
     if let Some(hit) = cache::load(&config.cache_dir, &key) {
         return Ok(Described {
             fragment: hit,
@@ -544,7 +516,7 @@ fn describe(
         prepare(&cloud, p).with_context(|| format!("preparing fragment {}", fragment.id))?;
     let preprocess_s = clock.elapsed().as_secs_f64();
     let clock = Instant::now();
-    let descriptors = descriptor.describe(described_cloud(&prepared, p))?;
+    let descriptors = pipeline.describe(&prepared, p)?;
     let describe_s = clock.elapsed().as_secs_f64();
     let fragment = CachedFragment { prepared, descriptors };
     cache::store(&config.cache_dir, &key, &fragment)?;
@@ -565,7 +537,7 @@ pub fn evaluate_pair(
     pair: &EvalPair,
     config: &EvalConfig,
     descriptor: &AnyDescriptor,
-) -> anyhow::Result<PairResult> {
+) -> crate::Result<PairResult> {
     let start = Instant::now();
     let p = pipeline_config(config, base_voxel(pair, config, descriptor)?);
     let perturbed;
@@ -577,11 +549,13 @@ pub fn evaluate_pair(
             .with_context(|| format!("perturbing with {}", config.perturbation_label()))?;
         &perturbed
     };
-    let descriptor = descriptor.at_base_voxel(&p)?;
-    let src = describe(&pair.src, config, &p, &descriptor)?;
-    let tgt = describe(&pair.tgt, config, &p, &descriptor)?;
-    let (src_c, tgt_c) =
-        (described_cloud(&src.fragment.prepared, &p), described_cloud(&tgt.fragment.prepared, &p));
+    let pipeline = pipeline(config, &p, descriptor.at_base_voxel(&p)?)?;
+    let src = describe(&pair.src, config, &p, &pipeline)?;
+    let tgt = describe(&pair.tgt, config, &p, &pipeline)?;
+    let (src_c, tgt_c) = (
+        src.fragment.prepared.described(p.describe_at),
+        tgt.fragment.prepared.described(p.describe_at),
+    );
     let (src_pts, tgt_pts) = (positions_f64(src_c), positions_f64(tgt_c));
 
     let clock = Instant::now();
@@ -601,30 +575,18 @@ pub fn evaluate_pair(
     let fmr_s = clock.elapsed().as_secs_f64();
 
     let clock = Instant::now();
-    let (src_d, tgt_d) = (&src.fragment.descriptors, &tgt.fragment.descriptors);
-    let correspondences = match config.knn {
-        None => MutualMatcher::new(MatcherConfig {
-            max_points: Some(config.num_points),
-            mutual: true,
-            seed: config.seed,
-        })
-        .match_features(src_d, tgt_d)?,
-        Some(k) => KnnMatcher::new(KnnConfig {
-            max_points: Some(config.num_points),
-            k,
-            max_correspondences: KNN_MAX_CORRESPONDENCES,
-            seed: config.seed,
-        })?
-        .match_features(src_d, tgt_d)?,
-    };
-    let matches = MatchedPoints::from_correspondences(src_c, tgt_c, &correspondences)?;
+    let matches = pipeline.match_described(
+        (&src.fragment.prepared, &src.fragment.descriptors),
+        (&tgt.fragment.prepared, &tgt.fragment.descriptors),
+        &p,
+    )?;
     let match_s = clock.elapsed().as_secs_f64();
 
     let clock = Instant::now();
     let (mut t_est, mut valid, mut n_inliers) = (Isometry3::identity(), false, 0);
-    match estimator(config, &p)?.estimate(&matches) {
-        Ok(e) => {
-            valid = e.valid && e.inliers.len() >= p.min_inliers;
+    match pipeline.estimate(&matches, &p) {
+        Ok((e, found)) => {
+            valid = found;
             n_inliers = e.inliers.len();
             t_est = e.t_tgt_from_src;
         }
@@ -633,10 +595,9 @@ pub fn evaluate_pair(
     let estimate_s = clock.elapsed().as_secs_f64();
 
     let clock = Instant::now();
-    if config.refine && valid {
-        let icp =
-            Icp::new(IcpConfig::point_to_plane(f64::from(p.icp_distance_voxels * p.base_voxel_m)))?;
-        let r = icp.refine(&src.fragment.prepared.fine, &tgt.fragment.prepared.fine, &t_est)?;
+    if valid
+        && let Some(r) = pipeline.refine(&src.fragment.prepared, &tgt.fragment.prepared, &t_est)?
+    {
         t_est = r.t_tgt_from_src;
     }
     let refine_s = clock.elapsed().as_secs_f64();

@@ -4,6 +4,8 @@ use msreg_geometry::PointCloud;
 use msreg_geometry::neighbors::KdTree3;
 use msreg_geometry::voxel::{VoxelMode, voxelize};
 
+use crate::{Error, Result};
+
 /// Points the FPFH-level cloud should have: Open3D's 3DMatch recipe (5 cm FPFH voxels on a
 /// 3–4 m fragment) gives about this many, enough for FPFH and small enough for RANSAC.
 const TARGET_FPFH_POINTS: f64 = 5000.0;
@@ -18,15 +20,15 @@ const TARGET_FPFH_POINTS: f64 = 5000.0;
 ///
 /// # Errors
 /// If the cloud is empty or degenerate (all points coincide).
-pub fn auto_base_voxel(cloud: &PointCloud, fpfh_voxel_factor: f32) -> anyhow::Result<f32> {
+pub fn auto_base_voxel(cloud: &PointCloud, fpfh_voxel_factor: f32) -> Result<f32> {
+    crate::error::check_positive_length("the FPFH factor", fpfh_voxel_factor)?;
     let (lo, hi) = cloud
         .bounding_box()
-        .ok_or_else(|| anyhow::anyhow!("cannot choose a voxel size for an empty cloud"))?;
+        .ok_or_else(|| Error::Config("cannot choose a voxel size for an empty cloud".into()))?;
     let diagonal = (hi - lo).norm();
-    anyhow::ensure!(
-        diagonal.is_finite() && diagonal > 0.0,
-        "cannot choose a voxel size: all points coincide"
-    );
+    if !(diagonal.is_finite() && diagonal > 0.0) {
+        return Err(Error::Config("cannot choose a voxel size: all points coincide".into()));
+    }
     let mut voxel = diagonal / 100.0;
     for _ in 0..2 {
         let kept = voxelize(cloud, voxel, VoxelMode::Representative)?.cloud.len() as f64;
@@ -37,7 +39,7 @@ pub fn auto_base_voxel(cloud: &PointCloud, fpfh_voxel_factor: f32) -> anyhow::Re
 
 /// Median distance from a point to its nearest neighbour, over at most 2000 evenly spread
 /// points.
-fn median_spacing(cloud: &PointCloud) -> anyhow::Result<f32> {
+fn median_spacing(cloud: &PointCloud) -> Result<f32> {
     let tree = KdTree3::new(cloud.positions())?;
     let step = (cloud.len() / 2000).max(1);
     let mut spacing: Vec<f32> = cloud
@@ -46,7 +48,9 @@ fn median_spacing(cloud: &PointCloud) -> anyhow::Result<f32> {
         .step_by(step)
         .filter_map(|p| tree.nearest_k(p, 2).get(1).map(|n| n.distance_sq.sqrt()))
         .collect();
-    anyhow::ensure!(!spacing.is_empty(), "cannot choose a voxel size from a single point");
+    if spacing.is_empty() {
+        return Err(Error::Config("cannot choose a voxel size from a single point".into()));
+    }
     let mid = spacing.len() / 2;
     Ok(*spacing.select_nth_unstable_by(mid, f32::total_cmp).1)
 }

@@ -8,15 +8,37 @@ use std::path::PathBuf;
 use msreg_geometry::fpfh::Fpfh;
 use msreg_geometry::ports::DescriptorExtractor;
 use msreg_geometry::{Descriptors, PointCloud};
-
 use msreg_model::MsSvConvExtractor;
 
-use super::{PipelineConfig, classical};
+use crate::pipeline::fpfh;
+use crate::{PipelineConfig, Result};
+
+/// The descriptors by name, as every command's `--descriptor` takes them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum DescriptorKind {
+    /// Fast Point Feature Histograms (33-d).
+    #[default]
+    Fpfh,
+    /// The learned MS-SVConv descriptor (32-d), from a model file.
+    Msvconv,
+}
+
+impl DescriptorKind {
+    /// The CLI name (`fpfh`, `msvconv`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Fpfh => "fpfh",
+            Self::Msvconv => "msvconv",
+        }
+    }
+}
 
 /// What the user asked for.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub enum DescriptorChoice {
     /// FPFH at the pipeline's FPFH voxel.
+    #[default]
     Fpfh,
     /// The learned MS-SVConv descriptor with weights from `model`.
     Msvconv {
@@ -26,12 +48,17 @@ pub enum DescriptorChoice {
 }
 
 impl DescriptorChoice {
+    /// Which kind of descriptor.
+    pub fn kind(&self) -> DescriptorKind {
+        match self {
+            Self::Fpfh => DescriptorKind::Fpfh,
+            Self::Msvconv { .. } => DescriptorKind::Msvconv,
+        }
+    }
+
     /// The CLI name.
     pub fn name(&self) -> &'static str {
-        match self {
-            Self::Fpfh => "fpfh",
-            Self::Msvconv { .. } => "msvconv",
-        }
+        self.kind().name()
     }
 
     /// The weights file of a learned descriptor.
@@ -72,12 +99,12 @@ impl AnyDescriptor {
     ///
     /// # Errors
     /// For an invalid configuration or a model file that cannot be loaded.
-    pub fn new(choice: &DescriptorChoice, config: &PipelineConfig) -> anyhow::Result<Self> {
+    pub fn new(choice: &DescriptorChoice, config: &PipelineConfig) -> Result<Self> {
+        config.check()?;
         match choice {
-            DescriptorChoice::Fpfh => Ok(Self::Fpfh(classical(config)?.extractor)),
+            DescriptorChoice::Fpfh => Ok(Self::Fpfh(fpfh(config))),
             DescriptorChoice::Msvconv { model } => {
-                let (extractor, _) =
-                    MsSvConvExtractor::from_file(model).map_err(|e| anyhow::anyhow!("{e}"))?;
+                let (extractor, _) = MsSvConvExtractor::from_file(model)?;
                 Ok(Self::MsSvConv(Box::new(extractor), model.clone()))
             }
         }
@@ -89,13 +116,12 @@ impl AnyDescriptor {
     ///
     /// # Errors
     /// For an invalid configuration.
-    pub fn at_base_voxel(&self, config: &PipelineConfig) -> anyhow::Result<Self> {
+    pub fn at_base_voxel(&self, config: &PipelineConfig) -> Result<Self> {
+        config.check()?;
         match self {
-            Self::Fpfh(_) => Ok(Self::Fpfh(classical(config)?.extractor)),
+            Self::Fpfh(_) => Ok(Self::Fpfh(fpfh(config))),
             Self::MsSvConv(m, path) => {
-                let m = m
-                    .with_finest_grid(f64::from(config.base_voxel_m))
-                    .map_err(|e| anyhow::anyhow!("{e}"))?;
+                let m = m.with_finest_grid(f64::from(config.base_voxel_m))?;
                 Ok(Self::MsSvConv(Box::new(m), path.clone()))
             }
         }

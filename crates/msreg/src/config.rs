@@ -1,7 +1,15 @@
-//! The classical pipeline's parameters, all derived from one base voxel size.
+//! The pipeline's parameters, all derived from one base voxel size: the single source of
+//! every default (normal orientation, FPFH grid and radii, RANSAC, TEASER's noise bound, ICP).
+
+use msreg_geometry::normals::NormalOrientation;
+use msreg_robust::IcpConfig;
+use nalgebra::Point3;
+
+use crate::Result;
 
 /// Which way estimated normals point (PCA leaves the sign open, and FPFH depends on it).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum NormalsTowards {
     /// The origin of each cloud's own frame: the sensor position for scans stored in their
     /// sensor frame (depth fragments, range scans, LiDAR sweeps), the common case.
@@ -10,8 +18,30 @@ pub enum NormalsTowards {
     Centroid,
     /// Propagated over each cloud's surface so that neighbours agree, each connected part
     /// facing the centroid on average: independent of the frame, as `Centroid`, without its
-    /// flips on surfaces that run past the centroid.
+    /// flips on surfaces that run past the centroid. The default.
+    #[default]
     Consistent,
+}
+
+impl NormalsTowards {
+    /// The CLI name (`origin`, `centroid`, `consistent`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Origin => "origin",
+            Self::Centroid => "centroid",
+            Self::Consistent => "consistent",
+        }
+    }
+
+    /// The normal estimator's orientation rule.
+    pub fn orientation(self) -> NormalOrientation {
+        match self {
+            Self::Origin => NormalOrientation::TowardsViewpoint(Point3::origin()),
+            Self::Centroid => NormalOrientation::TowardsCentroid,
+            // 10 neighbours: a connected graph on a voxelised surface, cheap to span.
+            Self::Consistent => NormalOrientation::Consistent { neighbors: 10 },
+        }
+    }
 }
 
 /// Which of the two prepared clouds the descriptor sees (and the matches live on).
@@ -60,6 +90,10 @@ pub struct PipelineConfig {
     /// base-grid cloud; matching the ~4× fewer points of the FPFH grid costs what FPFH's
     /// matching costs (the base grid of a 3DMatch fragment matched whole took 2 s).
     pub match_voxel_factor: Option<f32>,
+    /// Match the `k` nearest descriptors of every point both ways, the most confident
+    /// [`crate::pipeline::KNN_MAX_CORRESPONDENCES`] kept (low overlap, issue #22), instead of
+    /// the mutual test (`None`).
+    pub knn: Option<usize>,
     /// Whether to run ICP after RANSAC.
     pub refine: bool,
     /// ICP correspondence distance, in base voxels.
@@ -84,10 +118,32 @@ impl PipelineConfig {
             min_inliers: 3,
             max_match_points: None,
             match_voxel_factor: Some(2.0),
+            knn: None,
             refine: true,
             icp_distance_voxels: 2.0,
             seed,
         }
+    }
+
+    /// Fails with [`crate::Error::Config`] unless the base voxel and FPFH factor are finite
+    /// and positive.
+    ///
+    /// # Errors
+    /// As above.
+    pub fn check(&self) -> Result<()> {
+        crate::error::check_positive_length("the base voxel", self.base_voxel_m)?;
+        crate::error::check_positive_length("the FPFH grid", self.fpfh_voxel_m())
+    }
+
+    /// RANSAC's (and FGR's) inlier distance, metres: `ransac_distance_voxels` FPFH voxels.
+    pub fn ransac_distance_m(&self) -> f64 {
+        f64::from(self.ransac_distance_voxels * self.fpfh_voxel_m())
+    }
+
+    /// The refiner's settings: point-to-plane ICP with correspondences within
+    /// `icp_distance_voxels` base voxels.
+    pub fn icp_config(&self) -> IcpConfig {
+        IcpConfig::point_to_plane(f64::from(self.icp_distance_voxels * self.base_voxel_m))
     }
 
     /// The FPFH grid, metres.

@@ -9,11 +9,9 @@
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
-use anyhow::Context as _;
-use msreg_bench::plot::{
-    BarChart, BarSeries, Chart, Curve, LineChart, histogram_curve, round_axis_max,
-};
-use msreg_bench::report::{PairResult, Summary, SummaryConfig, summarize};
+use crate::error::ResultExt as _;
+use crate::plot::{BarChart, BarSeries, Chart, Curve, LineChart, histogram_curve, round_axis_max};
+use crate::report::{PairResult, Summary, SummaryConfig, summarize};
 
 use super::results::read_latest_run;
 
@@ -35,7 +33,7 @@ pub struct Method {
 ///
 /// # Errors
 /// If `dir` or a matching file cannot be read.
-pub fn methods_beside(dir: &Path, prefix: &str, exclude: &Path) -> anyhow::Result<Vec<Method>> {
+pub fn methods_beside(dir: &Path, prefix: &str, exclude: &Path) -> crate::Result<Vec<Method>> {
     let entries = match std::fs::read_dir(dir) {
         Ok(e) => e,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
@@ -80,12 +78,12 @@ impl Comparison {
     ///
     /// # Errors
     /// For no method, a method without results, or a summary that cannot be computed.
-    pub fn new(methods: Vec<Method>, config: &SummaryConfig) -> anyhow::Result<Self> {
-        anyhow::ensure!(!methods.is_empty(), "no method to plot");
+    pub fn new(methods: Vec<Method>, config: &SummaryConfig) -> crate::Result<Self> {
+        crate::error::ensure!(!methods.is_empty(), "no method to plot");
         let config = SummaryConfig { skipped_per_scene: Default::default(), ..config.clone() };
         let mut summaries = Vec::with_capacity(methods.len());
         for m in &methods {
-            anyhow::ensure!(!m.results.is_empty(), "method {} has no results", m.label);
+            crate::error::ensure!(!m.results.is_empty(), "method {} has no results", m.label);
             summaries.push(summarize(&m.results, config.clone())?);
         }
         Ok(Self { methods, summaries, tau2: config.tau2 })
@@ -119,7 +117,7 @@ impl Comparison {
     ///
     /// # Errors
     /// If a histogram cannot be built (a non-finite inlier ratio).
-    pub fn charts(&self, title: &str) -> anyhow::Result<Vec<(&'static str, Chart)>> {
+    pub fn charts(&self, title: &str) -> crate::Result<Vec<(&'static str, Chart)>> {
         let (methods, summaries) = (&self.methods, self.summaries.as_slice());
         let fmr = Chart::Lines(LineChart {
             title: format!("Feature-match recall against τ2: {title}"),

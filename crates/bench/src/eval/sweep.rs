@@ -11,12 +11,12 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context as _;
-use msreg_bench::perturb::Perturbation;
-use msreg_bench::plot::{Chart, Curve, LineChart, round_axis_max};
+use crate::error::ResultExt as _;
+use crate::perturb::Perturbation;
+use crate::plot::{Chart, Curve, LineChart, round_axis_max};
 use serde::{Deserialize, Serialize};
 
-use super::{EvalConfig, run};
+use super::EvalConfig;
 
 /// One level of a sweep: the perturbations added to the run's own, and where it sits on the
 /// chart's x axis.
@@ -56,7 +56,7 @@ impl Sweep {
     ///
     /// # Errors
     /// For an empty list or a level that does not parse.
-    pub fn parse(spec: &str) -> anyhow::Result<Self> {
+    pub fn parse(spec: &str) -> crate::Result<Self> {
         let owned = |list: &[&str]| list.iter().map(|s| (*s).to_owned()).collect::<Vec<_>>();
         let (name, x_label, labels, xs) = match spec.trim() {
             "rotation" => {
@@ -96,7 +96,7 @@ impl Sweep {
                     .map(|s| s.trim().to_owned())
                     .filter(|s| !s.is_empty())
                     .collect();
-                anyhow::ensure!(!labels.is_empty(), "--sweep needs at least one level");
+                crate::error::ensure!(!labels.is_empty(), "--sweep needs at least one level");
                 let axis: Vec<String> =
                     labels.iter().enumerate().map(|(i, l)| format!("{i} {l}")).collect();
                 ("custom", format!("level: {}", axis.join(", ")), labels, None)
@@ -118,7 +118,7 @@ impl Sweep {
                 let x = xs.as_ref().map_or(i as f64, |xs| xs[i]);
                 Ok(SweepLevel { label: label.clone(), perturbations, x })
             })
-            .collect::<anyhow::Result<Vec<_>>>()?;
+            .collect::<crate::Result<Vec<_>>>()?;
         Ok(Self { name: name.to_owned(), x_label, levels })
     }
 }
@@ -180,14 +180,15 @@ pub fn run_sweep(
     sweep: &Sweep,
     dir: &Path,
     method: &str,
-) -> anyhow::Result<MethodSweep> {
+    progress: &dyn super::Progress,
+) -> crate::Result<MethodSweep> {
     let mut levels = Vec::with_capacity(sweep.levels.len());
     for level in &sweep.levels {
         let mut config = base.clone();
         config.perturbations.extend(level.perturbations.iter().copied());
         config.json_path = dir.join(method).join(format!("{}.jsonl", slug(&level.label)));
         tracing::info!(level = %level.label, "sweep level");
-        let report = run(&config)?;
+        let report = super::run_with(&config, progress)?;
         let summary = report.summary.as_ref().with_context(|| {
             format!(
                 "sweep level {}: no pair was evaluated ({} failed)",
@@ -224,7 +225,7 @@ pub fn run_sweep(
 ///
 /// # Errors
 /// If the folder or a summary cannot be read.
-pub fn gather(dir: &Path) -> anyhow::Result<Vec<MethodSweep>> {
+pub fn gather(dir: &Path) -> crate::Result<Vec<MethodSweep>> {
     let mut methods = Vec::new();
     for entry in std::fs::read_dir(dir).with_context(|| format!("listing {}", dir.display()))? {
         let path = entry?.path();

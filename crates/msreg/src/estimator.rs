@@ -1,0 +1,174 @@
+//! The robust estimator chosen at run time: one enum of names shared by every command
+//! ([`EstimatorKind`]) and one dispatching adapter ([`AnyEstimator`]) whose defaults come
+//! from the [`PipelineConfig`], so `register`, `eval` and `demo` cannot disagree on them.
+
+use msreg_geometry::MatchedPoints;
+use msreg_geometry::ports::{Estimate, RobustEstimator};
+use msreg_robust::{Fgr, FgrConfig, Ransac, RansacConfig, Sc2, Sc2Config, Teaser, TeaserConfig};
+
+use crate::{PipelineConfig, Result};
+
+/// The robust estimators the pipeline can be built with, by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum EstimatorKind {
+    /// Feature-matching RANSAC with edge-length and distance checks (Open3D's recipe).
+    #[default]
+    Ransac,
+    /// TEASER: max clique, GNC-TLS rotation, adaptive-voting translation.
+    Teaser,
+    /// Fast Global Registration (Geman–McClure IRLS, TP3D's schedule).
+    Fgr,
+    /// SC²-PCR: seeds and consensus by second-order spatial compatibility (low overlap); the
+    /// paper's 3DMatch lengths scaled by the base voxel / 0.025.
+    Sc2,
+}
+
+impl EstimatorKind {
+    /// Every kind, in CLI order.
+    pub const ALL: [Self; 4] = [Self::Ransac, Self::Teaser, Self::Fgr, Self::Sc2];
+
+    /// The CLI name (`ransac`, `teaser`, `fgr`, `sc2`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Ransac => "ransac",
+            Self::Teaser => "teaser",
+            Self::Fgr => "fgr",
+            Self::Sc2 => "sc2",
+        }
+    }
+}
+
+impl std::fmt::Display for EstimatorKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for EstimatorKind {
+    type Err = crate::Error;
+
+    fn from_str(s: &str) -> Result<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| {
+            let names: Vec<_> = Self::ALL.iter().map(|k| k.name()).collect();
+            crate::Error::Config(format!("unknown estimator {s:?} (one of {})", names.join(", ")))
+        })
+    }
+}
+
+/// A robust estimator chosen at run time. All of ours report `msreg_robust::Error`, so one
+/// enum dispatches without boxing.
+#[derive(Debug, Clone)]
+pub enum AnyEstimator {
+    /// Feature-matching RANSAC.
+    Ransac(Ransac),
+    /// TEASER (max clique, GNC-TLS rotation, adaptive-voting translation).
+    Teaser(Teaser),
+    /// Fast Global Registration.
+    Fgr(Fgr),
+    /// SC²-PCR (second-order spatial compatibility), for low overlap.
+    Sc2(Sc2),
+}
+
+impl AnyEstimator {
+    /// The estimator `kind` names with the defaults `config` derives from its base voxel:
+    /// RANSAC and FGR with inliers within [`PipelineConfig::ransac_distance_m`], TEASER with
+    /// the paper's settings and [`PipelineConfig::teaser_noise_bound_m`], SC²-PCR with the
+    /// paper's lengths scaled to the base voxel.
+    ///
+    /// # Errors
+    /// If a derived parameter is invalid (a non-positive base voxel).
+    pub fn new(kind: EstimatorKind, config: &PipelineConfig) -> Result<Self> {
+        config.check()?;
+        Ok(match kind {
+            EstimatorKind::Ransac => Self::Ransac(Ransac::new(ransac_config(config))?),
+            EstimatorKind::Teaser => Self::Teaser(Teaser::new(teaser_config(config))?),
+            EstimatorKind::Fgr => Self::Fgr(Fgr::new(FgrConfig {
+                inlier_distance_m: config.ransac_distance_m(),
+                ..FgrConfig::tp3d()
+            })?),
+            EstimatorKind::Sc2 => {
+                Self::Sc2(Sc2::new(Sc2Config::scaled_to_voxel(f64::from(config.base_voxel_m)))?)
+            }
+        })
+    }
+
+    /// Which kind this is.
+    pub fn kind(&self) -> EstimatorKind {
+        match self {
+            Self::Ransac(_) => EstimatorKind::Ransac,
+            Self::Teaser(_) => EstimatorKind::Teaser,
+            Self::Fgr(_) => EstimatorKind::Fgr,
+            Self::Sc2(_) => EstimatorKind::Sc2,
+        }
+    }
+}
+
+/// The pipeline's RANSAC: 1.5 FPFH voxels, the edge-length (0.9) and distance checks,
+/// `config`'s iteration cap, confidence and seed.
+pub fn ransac_config(config: &PipelineConfig) -> RansacConfig {
+    let distance_m = config.ransac_distance_m();
+    RansacConfig {
+        edge_length_ratio: Some(0.9),
+        distance_check_m: Some(distance_m),
+        max_iterations: config.ransac_max_iterations,
+        confidence: config.ransac_confidence,
+        seed: config.seed,
+        ..RansacConfig::open3d(distance_m)
+    }
+}
+
+/// The pipeline's TEASER: the paper's evaluation settings (SPEC §4.2) with the noise bound
+/// of [`PipelineConfig::teaser_noise_bound_m`]. Start from it to change one parameter.
+pub fn teaser_config(config: &PipelineConfig) -> TeaserConfig {
+    TeaserConfig { noise_bound_m: config.teaser_noise_bound_m(), ..TeaserConfig::paper_3dmatch() }
+}
+
+impl RobustEstimator for AnyEstimator {
+    type Error = msreg_robust::Error;
+
+    fn name(&self) -> &str {
+        match self {
+            Self::Ransac(e) => e.name(),
+            Self::Teaser(e) => e.name(),
+            Self::Fgr(e) => e.name(),
+            Self::Sc2(e) => e.name(),
+        }
+    }
+
+    fn estimate(&self, matches: &MatchedPoints) -> Result<Estimate, Self::Error> {
+        match self {
+            Self::Ransac(e) => e.estimate(matches),
+            Self::Teaser(e) => e.estimate(matches),
+            Self::Fgr(e) => e.estimate(matches),
+            Self::Sc2(e) => e.estimate(matches),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_and_unknown_names_are_errors() {
+        for kind in EstimatorKind::ALL {
+            assert_eq!(kind.name().parse::<EstimatorKind>().unwrap(), kind);
+            let config = PipelineConfig::for_base_voxel(0.025, 0);
+            assert_eq!(AnyEstimator::new(kind, &config).unwrap().kind(), kind);
+        }
+        let err = "mac".parse::<EstimatorKind>().unwrap_err().to_string();
+        assert!(err.contains("mac") && err.contains("sc2"), "{err}");
+    }
+
+    #[test]
+    fn defaults_follow_the_base_voxel() {
+        let config = PipelineConfig::for_base_voxel(0.05, 0);
+        // TEASER's bound is the paper's 0.1 m at 2.5 cm, scaled: 0.2 m at 5 cm.
+        assert!((teaser_config(&config).noise_bound_m - 0.2).abs() < 1e-6);
+        // RANSAC: 1.5 FPFH voxels of 10 cm.
+        assert!((ransac_config(&config).max_correspondence_distance_m - 0.15).abs() < 1e-6);
+        let bad = PipelineConfig::for_base_voxel(0.0, 0);
+        assert!(AnyEstimator::new(EstimatorKind::Teaser, &bad).is_err());
+    }
+}

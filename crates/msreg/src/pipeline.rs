@@ -1,0 +1,512 @@
+//! The registration pipeline: prepare → describe → match → estimate → refine, composed from
+//! the ports of `msreg-geometry`. Each stage is a method, so that a caller with its own loop
+//! (the evaluation engine, with its descriptor cache) runs the same recipe as
+//! [`Pipeline::run`].
+
+use std::time::Instant;
+
+use msreg_geometry::fpfh::{Fpfh, FpfhConfig};
+use msreg_geometry::matcher::{KnnConfig, KnnMatcher, MatcherConfig, MutualMatcher};
+use msreg_geometry::neighbors::KdTree3;
+use msreg_geometry::normals::{NormalConfig, estimate_normals};
+use msreg_geometry::ports::{
+    DescriptorExtractor, Estimate, FeatureMatcher, Refinement, Refiner, RobustEstimator,
+};
+use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
+use msreg_geometry::voxel::{VoxelMode, voxelize};
+use msreg_geometry::{Correspondence, Descriptors, MatchedPoints, PointCloud};
+use msreg_model::MsSvConvExtractor;
+use msreg_robust::{Icp, Ransac};
+use nalgebra::Isometry3;
+
+use crate::estimator::ransac_config;
+use crate::{AnyDescriptor, AnyEstimator, DescribeAt, Error, NormalsTowards, PipelineConfig};
+use crate::{EstimatorKind, Result};
+
+/// Correspondences kept by the k-nearest matcher ([`PipelineConfig::knn`]): what SC²-PCR's
+/// paper solves per pair.
+pub const KNN_MAX_CORRESPONDENCES: usize = 5000;
+
+/// Wall time of each stage, seconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct StageTimings {
+    /// Reading the files (filled by the caller that loads them).
+    pub load: f64,
+    /// Voxel downsampling and normals.
+    pub preprocess: f64,
+    /// Descriptors.
+    pub describe: f64,
+    /// Descriptor matching.
+    #[serde(rename = "match")]
+    pub match_: f64,
+    /// Robust estimation.
+    pub estimate: f64,
+    /// Refinement (0 without it).
+    pub refine: f64,
+    /// Everything, load included.
+    pub total: f64,
+}
+
+/// A cloud prepared for the pipeline: the coarse FPFH-level cloud and the base-level cloud
+/// that refinement runs on, both with normals.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    /// Voxelised at the FPFH voxel, with normals.
+    pub coarse: PointCloud,
+    /// Voxelised at the base voxel, with normals.
+    pub fine: PointCloud,
+}
+
+impl Prepared {
+    /// The cloud the descriptor sees and the matches live on.
+    pub fn described(&self, describe_at: DescribeAt) -> &PointCloud {
+        match describe_at {
+            DescribeAt::FpfhGrid => &self.coarse,
+            DescribeAt::BaseGrid => &self.fine,
+        }
+    }
+}
+
+/// Everything one registration produced.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// The final transform (refined when refinement ran).
+    pub t_tgt_from_src: Isometry3<f64>,
+    /// Whether the estimator found a valid transform with at least
+    /// [`PipelineConfig::min_inliers`] inliers.
+    pub valid: bool,
+    /// The putative correspondences, as points of the described clouds.
+    pub matches: MatchedPoints,
+    /// The estimator's result.
+    pub estimate: Estimate,
+    /// The refiner's result, when it ran.
+    pub refinement: Option<Refinement>,
+    /// Stage times (load left at 0).
+    pub timings: StageTimings,
+}
+
+/// Errors of a registration against the ground truth.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Evaluation {
+    /// Rotation error, degrees.
+    pub rre_deg: f64,
+    /// Translation error, metres.
+    pub rte_m: f64,
+    /// Fraction of the putative correspondences within the inlier distance under the ground
+    /// truth (the quantity behind feature-match recall).
+    pub inlier_ratio: f64,
+}
+
+/// Voxelises `cloud` at `voxel_m` (mean mode) and estimates normals within `normal_radius_m`
+/// (30 neighbours at most, oriented as `towards` says).
+///
+/// # Errors
+/// If the cloud is empty, spans too many voxels, or a parameter is not positive.
+pub fn downsample_with_normals(
+    cloud: &PointCloud,
+    voxel_m: f32,
+    normal_radius_m: f32,
+    towards: NormalsTowards,
+) -> Result<PointCloud> {
+    let down = voxelize(cloud, voxel_m, VoxelMode::Mean)?.cloud;
+    let tree = KdTree3::new(down.positions())?;
+    let normal_config = NormalConfig {
+        radius_m: normal_radius_m,
+        max_neighbors: 30,
+        orientation: towards.orientation(),
+    };
+    let normals = estimate_normals(&down, &tree, &normal_config)?;
+    Ok(down.with_normals(normals)?)
+}
+
+/// Voxelises `cloud` at the FPFH and base voxels of `config`, with normals on both.
+///
+/// # Errors
+/// If the cloud is empty, spans too many voxels, or the configuration is invalid.
+pub fn prepare(cloud: &PointCloud, config: &PipelineConfig) -> Result<Prepared> {
+    config.check()?;
+    let fpfh_voxel = config.fpfh_voxel_m();
+    Ok(Prepared {
+        coarse: downsample_with_normals(
+            cloud,
+            fpfh_voxel,
+            config.normal_radius_voxels * fpfh_voxel,
+            config.normals_towards,
+        )?,
+        fine: downsample_with_normals(
+            cloud,
+            config.base_voxel_m,
+            2.0 * config.base_voxel_m,
+            config.normals_towards,
+        )?,
+    })
+}
+
+/// One point of `cloud` per occupied voxel of side `voxel_m` (the first in the cloud's
+/// order), with its descriptor: what the matcher sees of a cloud described at a finer grid.
+///
+/// # Errors
+/// If `cloud` is empty, the voxel is not positive, or `descriptors` has another length.
+pub fn thin_for_matching(
+    cloud: &PointCloud,
+    descriptors: &Descriptors,
+    voxel_m: f32,
+) -> Result<(PointCloud, Descriptors)> {
+    if descriptors.len() != cloud.len() {
+        return Err(Error::Config(format!(
+            "{} descriptors for {} points",
+            descriptors.len(),
+            cloud.len()
+        )));
+    }
+    let keep = voxelize(cloud, voxel_m, VoxelMode::Representative)?.representative;
+    Ok((cloud.select(&keep)?, descriptors.select(&keep)?))
+}
+
+/// The matcher chosen by [`PipelineConfig::knn`]: the mutual test, or the `k` nearest
+/// descriptors both ways with a confidence (low overlap).
+#[derive(Debug, Clone)]
+pub enum AnyMatcher {
+    /// Mutual nearest neighbours.
+    Mutual(MutualMatcher),
+    /// The k nearest both ways, the most confident [`KNN_MAX_CORRESPONDENCES`] kept.
+    Knn(KnnMatcher),
+}
+
+impl AnyMatcher {
+    /// The matcher `config` asks for, on at most `max_match_points` random points per cloud.
+    ///
+    /// # Errors
+    /// If `knn` is zero.
+    pub fn new(config: &PipelineConfig) -> Result<Self> {
+        Ok(match config.knn {
+            None => Self::Mutual(MutualMatcher::new(MatcherConfig {
+                max_points: config.max_match_points,
+                mutual: true,
+                seed: config.seed,
+            })),
+            Some(k) => Self::Knn(KnnMatcher::new(KnnConfig {
+                max_points: config.max_match_points,
+                k,
+                max_correspondences: KNN_MAX_CORRESPONDENCES,
+                seed: config.seed,
+            })?),
+        })
+    }
+}
+
+impl FeatureMatcher for AnyMatcher {
+    type Error = msreg_geometry::Error;
+
+    fn match_features(
+        &self,
+        src: &Descriptors,
+        tgt: &Descriptors,
+    ) -> Result<Vec<Correspondence>, Self::Error> {
+        match self {
+            Self::Mutual(m) => m.match_features(src, tgt),
+            Self::Knn(m) => m.match_features(src, tgt),
+        }
+    }
+}
+
+/// The stages of one pipeline, any adapters of the ports.
+#[derive(Debug, Clone)]
+pub struct Pipeline<D, M, E, R> {
+    /// Computes descriptors on the described clouds.
+    pub extractor: D,
+    /// Matches them.
+    pub matcher: M,
+    /// Estimates the transform from the matches.
+    pub estimator: E,
+    /// Refines it on the fine clouds, if present.
+    pub refiner: Option<R>,
+}
+
+/// The classical pipeline the learned descriptor must beat.
+pub type ClassicalPipeline = Pipeline<Fpfh, AnyMatcher, Ransac, Icp>;
+
+/// The pipeline with descriptor and estimator chosen at run time.
+pub type ConfigurablePipeline = Pipeline<AnyDescriptor, AnyMatcher, AnyEstimator, Icp>;
+
+/// FPFH with the parameters `config` derives (radius 5 FPFH voxels, 100 neighbours).
+pub fn fpfh(config: &PipelineConfig) -> Fpfh {
+    Fpfh::new(FpfhConfig {
+        radius_m: config.feature_radius_voxels * config.fpfh_voxel_m(),
+        max_neighbors: 100,
+    })
+}
+
+/// FPFH + mutual matching + RANSAC (+ point-to-plane ICP) configured from `config`.
+///
+/// # Errors
+/// If a derived parameter is invalid (non-positive voxel).
+pub fn classical(config: &PipelineConfig) -> Result<ClassicalPipeline> {
+    config.check()?;
+    Ok(Pipeline {
+        extractor: fpfh(config),
+        matcher: AnyMatcher::new(config)?,
+        estimator: Ransac::new(ransac_config(config))?,
+        refiner: refiner(config)?,
+    })
+}
+
+/// The refiner `config` asks for: point-to-plane ICP ([`PipelineConfig::icp_config`]) when
+/// `refine` is set.
+///
+/// # Errors
+/// If the derived ICP distance is invalid.
+pub fn refiner(config: &PipelineConfig) -> Result<Option<Icp>> {
+    Ok(config.refine.then(|| Icp::new(config.icp_config())).transpose()?)
+}
+
+/// [`classical`] with `estimator` in place of its RANSAC.
+///
+/// # Errors
+/// As [`classical`].
+pub fn classical_with(
+    config: &PipelineConfig,
+    estimator: AnyEstimator,
+) -> Result<ConfigurablePipeline> {
+    Ok(classical(config)?
+        .with_extractor(AnyDescriptor::Fpfh(fpfh(config)))
+        .with_estimator(estimator))
+}
+
+/// [`classical_with`] with the learned descriptor in place of FPFH, describing (and matching)
+/// the clouds voxelised at the base grid, the model's finest grid.
+///
+/// # Errors
+/// As [`classical`], and if `config` does not describe the base grid.
+pub fn learned_with(
+    config: &PipelineConfig,
+    extractor: MsSvConvExtractor,
+    model: std::path::PathBuf,
+    estimator: AnyEstimator,
+) -> Result<ConfigurablePipeline> {
+    if config.describe_at != DescribeAt::BaseGrid {
+        return Err(Error::Config(
+            "the learned descriptor describes the base-grid clouds (set describe_at = BaseGrid)"
+                .into(),
+        ));
+    }
+    Ok(classical(config)?
+        .with_extractor(AnyDescriptor::MsSvConv(Box::new(extractor), model))
+        .with_estimator(estimator))
+}
+
+/// The pipeline `config` describes with the estimator of `kind` and `descriptor`.
+///
+/// # Errors
+/// As [`classical`], and if a learned descriptor meets a `config` that describes the FPFH
+/// grid.
+pub fn configured(
+    config: &PipelineConfig,
+    descriptor: AnyDescriptor,
+    kind: EstimatorKind,
+) -> Result<ConfigurablePipeline> {
+    if matches!(descriptor, AnyDescriptor::MsSvConv(..))
+        && config.describe_at != DescribeAt::BaseGrid
+    {
+        return Err(Error::Config(
+            "the learned descriptor describes the base-grid clouds (set describe_at = BaseGrid)"
+                .into(),
+        ));
+    }
+    Ok(classical(config)?
+        .with_extractor(descriptor)
+        .with_estimator(AnyEstimator::new(kind, config)?))
+}
+
+impl<D, M, E, R> Pipeline<D, M, E, R> {
+    /// The same pipeline with `estimator` in place of its own: how a caller plugs in a
+    /// [`RobustEstimator`] of its own.
+    pub fn with_estimator<E2>(self, estimator: E2) -> Pipeline<D, M, E2, R> {
+        Pipeline {
+            extractor: self.extractor,
+            matcher: self.matcher,
+            estimator,
+            refiner: self.refiner,
+        }
+    }
+
+    /// The same pipeline with `extractor` in place of its descriptor.
+    pub fn with_extractor<D2>(self, extractor: D2) -> Pipeline<D2, M, E, R> {
+        Pipeline {
+            extractor,
+            matcher: self.matcher,
+            estimator: self.estimator,
+            refiner: self.refiner,
+        }
+    }
+}
+
+impl<D, M, E, R> Pipeline<D, M, E, R>
+where
+    D: DescriptorExtractor + Sync,
+    M: FeatureMatcher,
+    E: RobustEstimator,
+    R: Refiner,
+{
+    /// Stage 2: describes the cloud of `prepared` that `config` says the descriptor sees.
+    ///
+    /// # Errors
+    /// The extractor's, as [`Error::Stage`].
+    pub fn describe(&self, prepared: &Prepared, config: &PipelineConfig) -> Result<Descriptors> {
+        describe_with(&self.extractor, prepared, config)
+    }
+
+    /// Stage 3: matches two described clouds, each thinned first to one point per
+    /// `match_voxel_factor` base voxels when the base grid is described.
+    ///
+    /// # Errors
+    /// If a descriptor set does not fit its cloud, or the matcher fails.
+    pub fn match_described(
+        &self,
+        src: (&Prepared, &Descriptors),
+        tgt: (&Prepared, &Descriptors),
+        config: &PipelineConfig,
+    ) -> Result<MatchedPoints> {
+        let (src_c, tgt_c) =
+            (src.0.described(config.describe_at), tgt.0.described(config.describe_at));
+        let thinned = match (config.describe_at, config.match_voxel_factor) {
+            (DescribeAt::BaseGrid, Some(factor)) => {
+                let voxel_m = factor * config.base_voxel_m;
+                Some((
+                    thin_for_matching(src_c, src.1, voxel_m).map_err(|e| e.on("source"))?,
+                    thin_for_matching(tgt_c, tgt.1, voxel_m).map_err(|e| e.on("target"))?,
+                ))
+            }
+            _ => None,
+        };
+        let ((src_c, src_d), (tgt_c, tgt_d)) = match &thinned {
+            Some(((sc, sd), (tc, td))) => ((sc, sd), (tc, td)),
+            None => ((src_c, src.1), (tgt_c, tgt.1)),
+        };
+        let correspondences =
+            self.matcher.match_features(src_d, tgt_d).map_err(|e| Error::stage("match", e))?;
+        Ok(MatchedPoints::from_correspondences(src_c, tgt_c, &correspondences)?)
+    }
+
+    /// Stage 4: the robust estimate, and whether it counts as found (valid with at least
+    /// [`PipelineConfig::min_inliers`] inliers).
+    ///
+    /// # Errors
+    /// The estimator's, as [`Error::Stage`] (too few matches, degenerate input); an estimator
+    /// that finds no valid transform is not an error.
+    pub fn estimate(
+        &self,
+        matches: &MatchedPoints,
+        config: &PipelineConfig,
+    ) -> Result<(Estimate, bool)> {
+        let estimate = self.estimator.estimate(matches).map_err(|e| Error::stage("estimate", e))?;
+        let valid = estimate.valid && estimate.inliers.len() >= config.min_inliers;
+        Ok((estimate, valid))
+    }
+
+    /// Stage 5: refines `t_tgt_from_src` on the base-grid clouds, when the pipeline has a
+    /// refiner (`None` otherwise).
+    ///
+    /// # Errors
+    /// The refiner's, as [`Error::Stage`].
+    pub fn refine(
+        &self,
+        src: &Prepared,
+        tgt: &Prepared,
+        t_tgt_from_src: &Isometry3<f64>,
+    ) -> Result<Option<Refinement>> {
+        self.refiner
+            .as_ref()
+            .map(|r| r.refine(&src.fine, &tgt.fine, t_tgt_from_src))
+            .transpose()
+            .map_err(|e| Error::stage("refine", e))
+    }
+
+    /// Registers `src` to `tgt` (both raw clouds), preprocessing them with `config`.
+    ///
+    /// # Errors
+    /// On bad input (empty clouds, too few matches for the estimator) or a stage's failure;
+    /// an estimator that finds no valid transform is not an error (`Outcome::valid`).
+    pub fn run(
+        &self,
+        src: &PointCloud,
+        tgt: &PointCloud,
+        config: &PipelineConfig,
+    ) -> Result<Outcome> {
+        let mut timings = StageTimings::default();
+        let clock = Instant::now();
+        let (src_p, tgt_p) = rayon::join(|| prepare(src, config), || prepare(tgt, config));
+        let (src_p, tgt_p) =
+            (src_p.map_err(|e| e.on("source"))?, tgt_p.map_err(|e| e.on("target"))?);
+        timings.preprocess = clock.elapsed().as_secs_f64();
+        tracing::info!(
+            src_points = src_p.coarse.len(),
+            tgt_points = tgt_p.coarse.len(),
+            fpfh_voxel_m = config.fpfh_voxel_m(),
+            "preprocessed"
+        );
+
+        let clock = Instant::now();
+        // Only the extractor crosses threads: a caller's matcher or estimator need not be Sync.
+        let extractor = &self.extractor;
+        let (src_d, tgt_d) = rayon::join(
+            || describe_with(extractor, &src_p, config),
+            || describe_with(extractor, &tgt_p, config),
+        );
+        let (src_d, tgt_d) =
+            (src_d.map_err(|e| e.on("source"))?, tgt_d.map_err(|e| e.on("target"))?);
+        timings.describe = clock.elapsed().as_secs_f64();
+
+        let clock = Instant::now();
+        let matches = self.match_described((&src_p, &src_d), (&tgt_p, &tgt_d), config)?;
+        timings.match_ = clock.elapsed().as_secs_f64();
+        tracing::info!(correspondences = matches.len(), "matched");
+
+        let clock = Instant::now();
+        let (estimate, valid) = self.estimate(&matches, config)?;
+        timings.estimate = clock.elapsed().as_secs_f64();
+        tracing::info!(inliers = estimate.inliers.len(), valid, "estimated");
+
+        let clock = Instant::now();
+        let refinement =
+            if valid { self.refine(&src_p, &tgt_p, &estimate.t_tgt_from_src)? } else { None };
+        timings.refine = clock.elapsed().as_secs_f64();
+        let t_tgt_from_src =
+            refinement.as_ref().map_or(estimate.t_tgt_from_src, |r| r.t_tgt_from_src);
+        Ok(Outcome { t_tgt_from_src, valid, matches, estimate, refinement, timings })
+    }
+}
+
+fn describe_with<D: DescriptorExtractor>(
+    extractor: &D,
+    prepared: &Prepared,
+    config: &PipelineConfig,
+) -> Result<Descriptors> {
+    extractor
+        .describe(prepared.described(config.describe_at))
+        .map_err(|e| Error::stage("describe", e))
+}
+
+/// Compares `outcome` with the ground truth `t_tgt_from_src_gt`.
+pub fn evaluate(
+    outcome: &Outcome,
+    t_tgt_from_src_gt: &Isometry3<f64>,
+    inlier_distance_m: f64,
+) -> Evaluation {
+    let good = outcome
+        .matches
+        .src()
+        .iter()
+        .zip(outcome.matches.tgt())
+        .filter(|(s, t)| (t_tgt_from_src_gt * *s - *t).norm() < inlier_distance_m)
+        .count();
+    Evaluation {
+        rre_deg: rotation_error_deg(&outcome.t_tgt_from_src, t_tgt_from_src_gt),
+        rte_m: translation_error_m(&outcome.t_tgt_from_src, t_tgt_from_src_gt),
+        inlier_ratio: if outcome.matches.is_empty() {
+            0.0
+        } else {
+            good as f64 / outcome.matches.len() as f64
+        },
+    }
+}
