@@ -14,7 +14,7 @@ use serde_json::json;
 
 /// Arguments of `model-info`.
 #[derive(Debug, Args)]
-pub(crate) struct ModelInfoArgs {
+pub struct ModelInfoArgs {
     /// A model configuration (TOML, as under configs/model/).
     #[arg(long, conflicts_with = "model")]
     config: Option<PathBuf>,

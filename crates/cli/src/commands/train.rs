@@ -21,7 +21,7 @@ use super::PresetArg;
 
 /// Arguments of `train`.
 #[derive(Debug, Args)]
-pub(crate) struct TrainArgs {
+pub struct TrainArgs {
     /// Model configuration (TOML under configs/model/) for a model trained from scratch.
     #[arg(long, conflicts_with_all = ["init", "resume"])]
     pub(crate) config: Option<PathBuf>,

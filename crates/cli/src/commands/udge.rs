@@ -23,7 +23,7 @@ use super::train::{self, TrainArgs};
 
 /// Arguments of `udge`.
 #[derive(Debug, Args)]
-pub(crate) struct UdgeArgs {
+pub struct UdgeArgs {
     /// The model to transfer (a pre-trained model file).
     #[arg(long)]
     model: PathBuf,

@@ -16,7 +16,7 @@ use super::PresetArg;
 
 /// Arguments of `udge-preview`.
 #[derive(Debug, Args)]
-pub(crate) struct UdgePreviewArgs {
+pub struct UdgePreviewArgs {
     /// Folder of unlabelled scans (any supported format, not recursive).
     #[arg(long)]
     scans: PathBuf,

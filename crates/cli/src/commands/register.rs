@@ -18,7 +18,7 @@ use serde_json::json;
 
 /// Arguments of `register`.
 #[derive(Debug, Args)]
-pub(crate) struct RegisterArgs {
+pub struct RegisterArgs {
     /// The source cloud (moved onto the target).
     src: PathBuf,
     /// The target cloud.

@@ -19,7 +19,7 @@ use msreg_bench::splits::Split;
 
 /// Arguments of `eval`.
 #[derive(Debug, Args)]
-pub(crate) struct EvalArgs {
+pub struct EvalArgs {
     /// The dataset family of --root.
     #[arg(long, value_enum)]
     dataset: DatasetArg,

@@ -25,7 +25,7 @@ const SUCCESS_DEG_M: (f64, f64) = (15.0, 0.3);
 
 /// Arguments of `demo`.
 #[derive(Debug, Args)]
-pub(crate) struct DemoArgs {
+pub struct DemoArgs {
     /// Seed of the synthetic scene and of the pipeline.
     #[arg(long, default_value_t = 2021)]
     seed: u64,

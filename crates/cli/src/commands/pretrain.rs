@@ -15,7 +15,7 @@ use super::train::{self, TrainArgs};
 
 /// Arguments of `pretrain`.
 #[derive(Debug, Args)]
-pub(crate) struct PretrainArgs {
+pub struct PretrainArgs {
     /// The run's configuration (configs/pretrain/*.toml).
     #[arg(long)]
     config: PathBuf,

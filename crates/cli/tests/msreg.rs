@@ -1,0 +1,95 @@
+//! The installed `msreg` binary, run from outside the checkout: `register`'s JSON contract
+//! and exit codes, and where it finds the shipped model.
+#![allow(clippy::unwrap_used, reason = "tests: a panic is a failure")]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use msreg_geometry::PointCloud;
+use msreg_geometry::io::write_ply;
+use msreg_geometry::synthetic::demo_pair;
+use msreg_geometry::voxel::{VoxelMode, voxelize};
+
+/// A scratch folder outside the repository, the binary's working directory.
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("msreg-bin-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn msreg(cwd: &Path, args: &[&str], env: &[(&str, &Path)]) -> Output {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_msreg"));
+    command.current_dir(cwd).args(args).env_remove("MSREG_MODELS");
+    for (key, value) in env {
+        command.env(key, value);
+    }
+    command.output().unwrap()
+}
+
+/// The demo pair thinned to 1 cm, as `src.ply` and `tgt.ply` in `dir`.
+fn write_pair(dir: &Path) {
+    let pair = demo_pair(5).unwrap();
+    let thin = |c: &PointCloud| voxelize(c, 0.01, VoxelMode::Representative).unwrap().cloud;
+    write_ply(&dir.join("src.ply"), &thin(&pair.src)).unwrap();
+    write_ply(&dir.join("tgt.ply"), &thin(&pair.tgt)).unwrap();
+}
+
+#[test]
+fn register_prints_the_json_contract_from_outside_the_checkout() {
+    let dir = scratch("json");
+    write_pair(&dir);
+    let o = msreg(&dir, &["register", "src.ply", "tgt.ply", "--voxel", "0.025", "--json"], &[]);
+    assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+    let expected = [
+        "T_tgt_from_src",
+        "descriptor",
+        "estimator",
+        "n_correspondences",
+        "n_inliers",
+        "n_src",
+        "n_tgt",
+        "ok",
+        "refine",
+        "stage_inliers",
+        "timings_s",
+        "voxel_auto",
+        "voxel_m",
+    ];
+    assert_eq!(keys, expected, "{v}");
+    assert_eq!(v["ok"], true);
+
+    let o = msreg(&dir, &["register", "missing.ply", "tgt.ply", "--json"], &[]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("missing.ply"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn the_shipped_model_is_looked_up_in_msreg_models_first() {
+    let dir = scratch("models");
+    write_pair(&dir);
+    let models = dir.join("models");
+    std::fs::create_dir_all(&models).unwrap();
+    // Not a model file: the error must name the one found under $MSREG_MODELS.
+    std::fs::write(models.join("msvconv-indoor-w025.safetensors"), b"not safetensors").unwrap();
+    let args = ["register", "src.ply", "tgt.ply", "--descriptor", "msvconv", "--json"];
+    let o = msreg(&dir, &args, &[("MSREG_MODELS", &models)]);
+    assert_eq!(o.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains(&models.display().to_string()), "{stderr}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn help_lists_every_user_command() {
+    let o = msreg(&std::env::temp_dir(), &["--help"], &[]);
+    let help = String::from_utf8_lossy(&o.stdout);
+    for command in
+        ["register", "eval", "demo", "model-info", "udge-preview", "train", "pretrain", "udge"]
+    {
+        assert!(help.contains(command), "{command}: {help}");
+    }
+    assert!(!help.contains("fixtures"), "repository tasks stay in cargo xtask: {help}");
+}
