@@ -21,21 +21,12 @@
 //!   outweigh them in that first step and some seeds land in a wrong basin. Real matches
 //!   (clustered, structured outliers) are harder for FGR than this sweep.
 //!
-//! A new estimator adds one `mod` below calling every property with its own row.
+//! A new estimator adds one `mod` below: `conformance_tests!` with its own row
+//! (docs/estimators.md).
 
+use msreg_robust::conformance_tests;
+use msreg_robust::testkit::conformance::Expect::{Fails, Survives};
 use msreg_robust::{Fgr, FgrConfig, Ransac, RansacConfig, Sc2, Sc2Config, Teaser, TeaserConfig};
-
-use crate::conformance::{
-    Expect, degenerate_inputs, deterministic, exact_recovery, noise_1cm, outliers,
-    swapped_is_inverse,
-};
-
-/// The sweep's outlier ratios.
-const RATIOS: [f64; 5] = [0.5, 0.8, 0.9, 0.95, 0.99];
-
-fn table(expected: [Expect; 5]) -> Vec<(f64, Expect)> {
-    RATIOS.into_iter().zip(expected).collect()
-}
 
 fn ransac(seed: u64) -> Ransac {
     Ransac::new(RansacConfig {
@@ -65,134 +56,46 @@ fn sc2(_seed: u64) -> Sc2 {
     .unwrap()
 }
 
-mod sc2 {
-    use super::*;
-    use crate::conformance::Expect::Survives;
-
-    const EXPECTED: [Expect; 5] = [Survives; 5];
-
-    #[test]
-    fn exact() {
-        exact_recovery(sc2);
-    }
-    #[test]
-    fn noise() {
-        noise_1cm(sc2);
-    }
-    #[test]
-    fn outlier_sweep() {
-        outliers(sc2, &table(EXPECTED));
-    }
-    #[test]
-    fn swapped() {
-        swapped_is_inverse(sc2, 0.9);
-    }
-    #[test]
-    fn degenerate() {
-        degenerate_inputs(sc2);
-    }
-    #[test]
-    fn determinism() {
-        deterministic(sc2, 0.9);
-    }
-}
-
 fn fgr(_seed: u64) -> Fgr {
     Fgr::new(FgrConfig::tp3d()).unwrap()
 }
 
 mod ransac {
     use super::*;
-    use crate::conformance::Expect::{Fails, Survives};
-
-    const EXPECTED: [Expect; 5] = [Survives, Survives, Survives, Survives, Fails];
-
-    #[test]
-    fn exact() {
-        exact_recovery(ransac);
-    }
-    #[test]
-    fn noise() {
-        noise_1cm(ransac);
-    }
-    #[test]
-    fn outlier_sweep() {
-        outliers(ransac, &table(EXPECTED));
-    }
-    #[test]
-    fn swapped() {
-        swapped_is_inverse(ransac, 0.8);
-    }
-    #[test]
-    fn degenerate() {
-        degenerate_inputs(ransac);
-    }
-    #[test]
-    fn determinism() {
-        deterministic(ransac, 0.9);
+    conformance_tests! {
+        make: ransac,
+        survives: [Survives, Survives, Survives, Survives, Fails],
+        swapped_outliers: 0.8,
+        deterministic_outliers: 0.9,
     }
 }
 
 mod teaser {
     use super::*;
-    use crate::conformance::Expect::Survives;
+    conformance_tests! {
+        make: teaser,
+        survives: [Survives; 5],
+        swapped_outliers: 0.9,
+        deterministic_outliers: 0.95,
+    }
+}
 
-    const EXPECTED: [Expect; 5] = [Survives; 5];
-
-    #[test]
-    fn exact() {
-        exact_recovery(teaser);
-    }
-    #[test]
-    fn noise() {
-        noise_1cm(teaser);
-    }
-    #[test]
-    fn outlier_sweep() {
-        outliers(teaser, &table(EXPECTED));
-    }
-    #[test]
-    fn swapped() {
-        swapped_is_inverse(teaser, 0.9);
-    }
-    #[test]
-    fn degenerate() {
-        degenerate_inputs(teaser);
-    }
-    #[test]
-    fn determinism() {
-        deterministic(teaser, 0.95);
+mod sc2 {
+    use super::*;
+    conformance_tests! {
+        make: sc2,
+        survives: [Survives; 5],
+        swapped_outliers: 0.9,
+        deterministic_outliers: 0.9,
     }
 }
 
 mod fgr {
     use super::*;
-    use crate::conformance::Expect::{Fails, Survives};
-
-    const EXPECTED: [Expect; 5] = [Survives, Survives, Survives, Fails, Fails];
-
-    #[test]
-    fn exact() {
-        exact_recovery(fgr);
-    }
-    #[test]
-    fn noise() {
-        noise_1cm(fgr);
-    }
-    #[test]
-    fn outlier_sweep() {
-        outliers(fgr, &table(EXPECTED));
-    }
-    #[test]
-    fn swapped() {
-        swapped_is_inverse(fgr, 0.0);
-    }
-    #[test]
-    fn degenerate() {
-        degenerate_inputs(fgr);
-    }
-    #[test]
-    fn determinism() {
-        deterministic(fgr, 0.5);
+    conformance_tests! {
+        make: fgr,
+        survives: [Survives, Survives, Survives, Fails, Fails],
+        swapped_outliers: 0.0,
+        deterministic_outliers: 0.5,
     }
 }

@@ -1,8 +1,8 @@
 //! Integration tests of `msreg-robust`, one binary for the whole crate:
 //!
-//! - [`conformance`]: the generic properties every [`RobustEstimator`] must have, and the
-//!   table of outlier ratios each estimator is expected to survive;
-//! - [`estimators`]: those properties called for RANSAC, TEASER and FGR;
+//! - [`estimators`]: the conformance suite (`msreg_robust::testkit::conformance`, exported
+//!   for estimators of other crates) called for RANSAC, TEASER, SC²-PCR and FGR, with the
+//!   table of outlier ratios each is expected to survive;
 //! - [`teaser_acceptance`]: the TEASER acceptance runs (1000 at 95 %, 5000 at 99 %);
 //! - [`teaser_real_cases`]: TEASER++'s six benchmark cases against their reference R, t, s;
 //! - [`timing`]: TEASER's timing table (printed; a reduced table unless `RUN_SLOW_TESTS=1`).
@@ -24,7 +24,6 @@
     reason = "test binary: panics fail the test, printed tables are wanted output"
 )]
 
-mod conformance;
 mod estimators;
 mod teaser_acceptance;
 mod teaser_real_cases;

@@ -1,15 +1,18 @@
-//! Generic conformance properties of a [`RobustEstimator`], one function per property, each
-//! taking a constructor `make(seed) -> E` so that seeded estimators get a seed per problem.
+//! The conformance suite of a [`RobustEstimator`]: one function per property, each taking a
+//! constructor `make(seed) -> E` so that seeded estimators get a seed per problem, and
+//! [`conformance_tests!`](crate::conformance_tests) to turn them into `#[test]`s in any
+//! crate (docs/estimators.md). Every property panics with the estimator's name and the seed
+//! when it does not hold.
 //!
 //! Every problem is a seeded [`synthetic_matches`] cube (3 m side, uniformly random rotation,
 //! translation up to 1 m per axis; outliers are uniform points of the moved cube). A run
 //! *succeeds* when the estimate is valid with a rotation error below 2° and a translation
 //! error below 5 cm.
 
+use super::{SyntheticMatches, SyntheticMatchesConfig, synthetic_matches};
 use msreg_geometry::MatchedPoints;
 use msreg_geometry::ports::{Estimate, RobustEstimator};
 use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
-use msreg_robust::testkit::{SyntheticMatches, SyntheticMatchesConfig, synthetic_matches};
 use nalgebra::{Isometry3, Point3};
 
 /// Success thresholds of the outlier sweep.
@@ -33,12 +36,20 @@ pub enum Expect {
     Fails,
 }
 
+/// The sweep's outlier ratios, in the order of an expected-survival row.
+pub const OUTLIER_RATIOS: [f64; 5] = [0.5, 0.8, 0.9, 0.95, 0.99];
+
+/// Pairs each of [`OUTLIER_RATIOS`] with its expectation.
+pub fn survival_table(expected: [Expect; 5]) -> Vec<(f64, Expect)> {
+    OUTLIER_RATIOS.into_iter().zip(expected).collect()
+}
+
 fn problem(n: usize, outlier_ratio: f64, noise_sigma_m: f64, seed: u64) -> SyntheticMatches {
     synthetic_matches(&SyntheticMatchesConfig {
         noise_sigma_m,
         ..SyntheticMatchesConfig::cube(n, outlier_ratio, seed)
     })
-    .unwrap()
+    .unwrap_or_else(|e| panic!("synthetic problem (n {n}, outliers {outlier_ratio}): {e}"))
 }
 
 fn errors(est: &Estimate, truth: &Isometry3<f64>) -> (f64, f64) {
@@ -148,13 +159,14 @@ pub fn degenerate_inputs<E: RobustEstimator>(make: impl Fn(u64) -> E) {
     let line: Vec<_> = (0..50).map(|i| p(0.1 * i as f64)).collect();
     let moved: Vec<_> = line.iter().map(|q| Point3::new(q.y, -q.x, q.z + 0.3)).collect();
     let cases = [
-        ("collinear", MatchedPoints::new(line.clone(), moved).unwrap()),
-        ("collinear, identical", MatchedPoints::new(line.clone(), line).unwrap()),
-        ("duplicates", MatchedPoints::new(vec![p(1.0); 50], vec![p(2.0); 50]).unwrap()),
-        ("two", MatchedPoints::new(vec![p(0.0), p(1.0)], vec![p(0.0), p(1.0)]).unwrap()),
-        ("none", MatchedPoints::default()),
+        ("collinear", MatchedPoints::new(line.clone(), moved)),
+        ("collinear, identical", MatchedPoints::new(line.clone(), line)),
+        ("duplicates", MatchedPoints::new(vec![p(1.0); 50], vec![p(2.0); 50])),
+        ("two", MatchedPoints::new(vec![p(0.0), p(1.0)], vec![p(0.0), p(1.0)])),
+        ("none", Ok(MatchedPoints::default())),
     ];
     for (case, matches) in cases {
+        let matches = matches.unwrap_or_else(|e| panic!("{case}: {e}"));
         if let Ok(est) = estimator.estimate(&matches) {
             assert!(!est.valid, "{name}: {case} gave a valid estimate");
         }
@@ -167,7 +179,7 @@ pub fn deterministic<E: RobustEstimator + Sync>(make: impl Fn(u64) -> E, outlier
         rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
-            .unwrap()
+            .unwrap_or_else(|e| panic!("a rayon pool of {threads}: {e}"))
             .install(|| run(estimator, matches))
     };
     for seed in SEEDS {
@@ -182,4 +194,60 @@ pub fn deterministic<E: RobustEstimator + Sync>(make: impl Fn(u64) -> E, outlier
         assert_eq!(first, one, "{name}, seed {seed}: 1 thread");
         assert_eq!(first, two, "{name}, seed {seed}: 2 threads");
     }
+}
+
+/// Every property of the suite as `#[test]` functions, for the estimator `make(seed)`
+/// builds; call it inside a test module of the estimator's crate:
+///
+/// ```ignore
+/// mod my_estimator {
+///     use msreg_robust::testkit::conformance::Expect::{Fails, Survives};
+///     msreg_robust::conformance_tests! {
+///         make: |seed| MyEstimator::new(seed),
+///         // at 50, 80, 90, 95, 99 % outliers (1000 matches, σ = 1 cm)
+///         survives: [Survives, Survives, Survives, Survives, Fails],
+///         swapped_outliers: 0.8,       // the outlier ratio of the swapped-input check
+///         deterministic_outliers: 0.9, // and of the determinism check
+///     }
+/// }
+/// ```
+///
+/// The crate's dev-dependencies need `msreg-robust` with the `testkit` feature and `rayon`
+/// is not needed (the suite brings its own).
+#[macro_export]
+macro_rules! conformance_tests {
+    (
+        make: $make:expr,
+        survives: $expected:expr,
+        swapped_outliers: $swapped:expr,
+        deterministic_outliers: $deterministic:expr $(,)?
+    ) => {
+        #[test]
+        fn conformance_exact_recovery() {
+            $crate::testkit::conformance::exact_recovery($make);
+        }
+        #[test]
+        fn conformance_noise_1cm() {
+            $crate::testkit::conformance::noise_1cm($make);
+        }
+        #[test]
+        fn conformance_outlier_sweep() {
+            $crate::testkit::conformance::outliers(
+                $make,
+                &$crate::testkit::conformance::survival_table($expected),
+            );
+        }
+        #[test]
+        fn conformance_swapped_is_inverse() {
+            $crate::testkit::conformance::swapped_is_inverse($make, $swapped);
+        }
+        #[test]
+        fn conformance_degenerate_inputs() {
+            $crate::testkit::conformance::degenerate_inputs($make);
+        }
+        #[test]
+        fn conformance_deterministic() {
+            $crate::testkit::conformance::deterministic($make, $deterministic);
+        }
+    };
 }

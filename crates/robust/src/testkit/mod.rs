@@ -2,6 +2,15 @@
 //! `testkit` feature) by conformance suites of other crates.
 //!
 //! Everything here is deterministic in its seed, so a failing case can be replayed exactly.
+//! [`conformance`] is the suite every estimator passes, ours and other crates'.
+
+#![allow(
+    clippy::print_stdout,
+    clippy::panic,
+    reason = "test support: a property that fails panics, and the outlier sweep prints its row"
+)]
+
+pub mod conformance;
 
 use msreg_geometry::{MatchedPoints, PointCloud};
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
