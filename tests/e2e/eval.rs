@@ -9,7 +9,7 @@ use std::path::Path;
 use msreg::EstimatorKind;
 use msreg_bench::datasets::Dataset;
 use msreg_bench::eval::plots::{Comparison, Method};
-use msreg_bench::eval::{EvalConfig, run};
+use msreg_bench::eval::{EvalConfig, Shard, merge, run};
 use msreg_bench::metrics::{information_error, registration_errors};
 use msreg_bench::plot::Chart;
 use msreg_bench::report::PairResult;
@@ -22,13 +22,24 @@ use nalgebra::{Isometry3, Matrix4, Matrix6};
 /// Writes fragments 0, 1 (demo pair 1) and 2, 4 (demo pair 2) and their gt files; returns the
 /// two ground truths `T_i_from_j` and the information matrix of pair (2, 4).
 fn write_fixture(scene: &Path) -> (Isometry3<f64>, Isometry3<f64>, Matrix6<f64>) {
+    // Σ of pair (2, 4): an identity scaled by 2, so ξᵀΣξ/Σ00 = |ξ|².
+    let sigma = Matrix6::identity() * 2.0;
+    let gts = write_scene(scene, &[(1, 0, 1), (2, 2, 4)], &sigma);
+    (gts[0], gts[1], sigma)
+}
+
+/// Writes, for each `(seed, i, j)`, demo pair `seed` as fragments `i` (target) and `j`
+/// (source), with gt.log and a gt.info of `sigma` for every pair; returns the ground truths.
+fn write_scene(
+    scene: &Path,
+    pairs: &[(u64, usize, usize)],
+    sigma: &Matrix6<f64>,
+) -> Vec<Isometry3<f64>> {
     std::fs::create_dir_all(scene).unwrap();
     let mut log = String::new();
     let mut info = String::new();
-    // Σ of pair (2, 4): an identity scaled by 2, so ξᵀΣξ/Σ00 = |ξ|².
-    let sigma = Matrix6::identity() * 2.0;
     let mut gts = Vec::new();
-    for (seed, i, j) in [(1, 0, 1), (2, 2, 4)] {
+    for &(seed, i, j) in pairs {
         let pair = demo_pair(seed).unwrap();
         write_ply(&scene.join(format!("cloud_bin_{i}.ply")), &pair.tgt).unwrap();
         write_ply(&scene.join(format!("cloud_bin_{j}.ply")), &pair.src).unwrap();
@@ -45,7 +56,7 @@ fn write_fixture(scene: &Path) -> (Isometry3<f64>, Isometry3<f64>, Matrix6<f64>)
     }
     std::fs::write(scene.join("gt.log"), log).unwrap();
     std::fs::write(scene.join("gt.info"), info).unwrap();
-    (gts[0], gts[1], sigma)
+    gts
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -243,5 +254,72 @@ fn eval_refuses_pairs_outside_the_split_and_scores_perturbed_pairs() {
         // dataset's own ground truth the turned source would be tens of degrees off.
         assert!(r.valid && r.success, "{r:?}");
     }
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+/// `result` without what differs between two runs of the same pair: stage times and whether
+/// the descriptors came from the cache.
+fn timeless(result: &PairResult) -> PairResult {
+    PairResult { times: Default::default(), cached_descriptors: false, ..result.clone() }
+}
+
+#[test]
+fn three_shards_merged_equal_the_unsharded_run_pair_for_pair() {
+    let root = std::env::temp_dir().join(format!("msreg-e2e-shards-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let scene = root.join("rooms");
+    let pairs = [(1, 0, 1), (2, 2, 3), (3, 4, 5), (4, 6, 7)];
+    write_scene(&scene, &pairs, &Matrix6::identity());
+    let config_in = |dir: &str| {
+        let out = root.join(dir);
+        let mut c = EvalConfig::paper(Dataset::ThreeDMatch, &scene, EstimatorKind::Ransac, &out);
+        c.normals_towards = msreg::NormalsTowards::Origin;
+        c
+    };
+    let whole = run(&config_in("whole")).unwrap();
+    assert_eq!(whole.results.len(), 4, "{:?}", whole.failed);
+
+    let mut files = Vec::new();
+    for index in 0..3 {
+        // Each shard on its own "machine": its own cache and results file.
+        let mut c = config_in(&format!("shard-{index}"));
+        c.shard = Some(Shard { index, count: 3 });
+        let part = run(&c).unwrap();
+        // Positions 0 and 3 go to shard 0, 1 to shard 1, 2 to shard 2.
+        assert_eq!(part.results.len(), if index == 0 { 2 } else { 1 }, "shard {index}");
+        files.push(c.json_path.clone());
+    }
+    let merged_config = config_in("merged");
+    let merged = merge(&merged_config, &files).unwrap();
+    assert!(merged.failed.is_empty(), "{:?}", merged.failed);
+    assert_eq!(merged.results.len(), whole.results.len());
+    for (a, b) in merged.results.iter().zip(&whole.results) {
+        assert_eq!(timeless(a), timeless(b), "pair {}", a.pair_id);
+    }
+    // The merged results file is the unsharded run's, line for line (times aside), so a
+    // later unsharded run resumes from it, and the tables agree.
+    let lines = std::fs::read_to_string(&merged_config.json_path).unwrap();
+    assert_eq!(lines.lines().count(), 4);
+    let resumed = run(&merged_config).unwrap();
+    assert_eq!(resumed.resumed, 4);
+    // The metric table agrees but for its last column (time per pair) and the stage-time
+    // table under it.
+    let metrics = |md: &str| -> Vec<String> {
+        md.lines()
+            .filter(|l| l.starts_with('|'))
+            .take_while(|l| !l.starts_with("| load"))
+            .map(|row| row.rsplitn(3, '|').nth(2).unwrap_or_default().to_owned())
+            .collect()
+    };
+    assert_eq!(metrics(&merged.markdown).len(), 5, "{}", merged.markdown);
+    assert_eq!(metrics(&merged.markdown), metrics(&whole.markdown));
+
+    // A shard file of another run is refused, not silently merged.
+    let mut other = config_in("merged");
+    other.seed = 99;
+    assert!(merge(&other, &files).unwrap_err().to_string().contains("no result of this run"));
+    // A missing shard leaves its pairs failed.
+    let partial = merge(&merged_config, &files[..2]).unwrap();
+    assert_eq!(partial.failed.len(), 1);
     std::fs::remove_dir_all(&root).unwrap();
 }

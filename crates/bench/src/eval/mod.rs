@@ -93,6 +93,10 @@ pub struct EvalConfig {
     pub jobs: usize,
     /// Evaluate at most this many pairs (in dataset order), for quick looks.
     pub max_pairs: Option<usize>,
+    /// Evaluate only shard `index` of `count`: the pairs whose position in dataset order
+    /// (after `max_pairs`) is `index` modulo `count`. Not part of the run's fingerprint, so
+    /// that [`merge`] joins the shards' results into the unsharded run's.
+    pub shard: Option<Shard>,
     /// The descriptor cache folder.
     pub cache_dir: PathBuf,
     /// The per-pair JSON-lines file (appended, and read back to resume).
@@ -126,6 +130,7 @@ impl EvalConfig {
             split: None,
             jobs: 1,
             max_pairs: None,
+            shard: None,
             cache_dir: out_dir.join("cache"),
             json_path: out_dir.join("pairs.jsonl"),
         }
@@ -186,6 +191,38 @@ pub struct Silent;
 
 impl Progress for Silent {}
 
+/// One of `count` disjoint parts of a dataset (`--shard INDEX/COUNT`, 0-based).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// Which part, `0 ≤ index < count`.
+    pub index: usize,
+    /// How many parts.
+    pub count: usize,
+}
+
+impl Shard {
+    /// Parses `I/N` (`0/3`, `2/3`).
+    ///
+    /// # Errors
+    /// Unless it is two integers with `N ≥ 1` and `I < N`.
+    pub fn parse(spec: &str) -> crate::Result<Self> {
+        let bad = || crate::Error::Eval(format!("--shard wants I/N with 0 <= I < N, got {spec:?}"));
+        let (index, count) = spec.split_once('/').ok_or_else(bad)?;
+        let (index, count) =
+            (index.trim().parse().map_err(|_| bad())?, count.trim().parse().map_err(|_| bad())?);
+        crate::error::ensure!(
+            count >= 1 && index < count,
+            "--shard wants I/N with 0 <= I < N, got {spec:?}"
+        );
+        Ok(Self { index, count })
+    }
+
+    /// Whether the pair at `position` (in dataset order) is this shard's.
+    pub fn contains(self, position: usize) -> bool {
+        position % self.count == self.index
+    }
+}
+
 /// What a run produced.
 #[derive(Debug, Clone)]
 pub struct EvalReport {
@@ -234,8 +271,11 @@ pub fn run_with(config: &EvalConfig, progress: &dyn Progress) -> crate::Result<E
         tracing::debug!(scene = %s.scene, item = %s.item, reason = %s.reason, "skipped");
     }
     tracing::info!(pairs = list.pairs.len(), skipped = list.skipped.len(), "dataset loaded");
-    let pairs: Vec<&EvalPair> =
-        list.pairs.iter().take(config.max_pairs.unwrap_or(usize::MAX)).collect();
+    let pairs: Vec<&EvalPair> = selected_pairs(&list, config)
+        .enumerate()
+        .filter(|(i, _)| config.shard.is_none_or(|s| s.contains(*i)))
+        .map(|(_, p)| p)
+        .collect();
     let training = training_scans(&config.descriptor)?;
     check_held_out(&pairs, config.split.as_ref(), &training)?;
 
@@ -286,6 +326,65 @@ pub fn run_with(config: &EvalConfig, progress: &dyn Progress) -> crate::Result<E
     progress.finish();
 
     let results: Vec<PairResult> = pairs.iter().filter_map(|p| done.remove(&key(p))).collect();
+    finish(config, list, results, failed, resumed)
+}
+
+/// The pairs `config` evaluates when unsharded: the dataset's, at most `max_pairs`.
+fn selected_pairs<'a>(
+    list: &'a PairList,
+    config: &EvalConfig,
+) -> impl Iterator<Item = &'a EvalPair> {
+    list.pairs.iter().take(config.max_pairs.unwrap_or(usize::MAX))
+}
+
+/// Joins the results files of the shards of the run `config` describes (`config.shard`
+/// ignored) into that run's report, and writes their lines, in dataset order, to
+/// `config.json_path` (replacing it): the files an unsharded run would have written, pair for
+/// pair (times aside). A pair in no shard's file (it failed there, or its shard did not run)
+/// is reported as failed.
+///
+/// # Errors
+/// If the dataset cannot be loaded, a file cannot be read, or a file holds no line of this
+/// run (another configuration's shards).
+pub fn merge(config: &EvalConfig, shard_files: &[PathBuf]) -> crate::Result<EvalReport> {
+    let list = datasets::load(config.dataset, &config.root, &config.load).with_context(|| {
+        format!("loading {} from {}", config.dataset.name(), config.root.display())
+    })?;
+    let fingerprint = config.fingerprint();
+    let mut done = results::Finished::new();
+    for file in shard_files {
+        let (found, ignored) = read_finished(file, &fingerprint)?;
+        crate::error::ensure!(
+            !found.is_empty(),
+            "{} has no result of this run ({ignored} lines of other runs): shards are merged \
+             with the flags they were run with, --shard aside",
+            file.display()
+        );
+        done.extend(found);
+    }
+    let mut results = Vec::new();
+    let mut failed = Vec::new();
+    for pair in selected_pairs(&list, config) {
+        match done.remove(&(pair.scene.clone(), pair.pair_id.clone())) {
+            Some(result) => results.push(result),
+            None => failed.push((
+                format!("{}/{}", pair.scene, pair.pair_id),
+                "in no shard's results (it failed there, or its shard did not run)".to_owned(),
+            )),
+        }
+    }
+    results::write_all(&config.json_path, &fingerprint, &results)?;
+    finish(config, list, results, failed, 0)
+}
+
+/// The report of a finished run.
+fn finish(
+    config: &EvalConfig,
+    list: PairList,
+    results: Vec<PairResult>,
+    failed: Vec<(String, String)>,
+    resumed: usize,
+) -> crate::Result<EvalReport> {
     let title = format!(
         "{} ({}): {} + {}{}{}",
         config.dataset.name(),

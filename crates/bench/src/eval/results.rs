@@ -77,6 +77,27 @@ pub struct ResultWriter {
     file: Mutex<std::fs::File>,
 }
 
+/// Writes `results` as the lines of the run `fingerprint` to `path`, replacing it (through a
+/// temporary file, so an interrupted write leaves the old file).
+///
+/// # Errors
+/// If the file cannot be written.
+pub fn write_all(path: &Path, fingerprint: &str, results: &[PairResult]) -> crate::Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let mut text = String::new();
+    for result in results {
+        let line = Line { run: fingerprint.to_owned(), result: result.clone() };
+        text += &serde_json::to_string(&line)?;
+        text.push('\n');
+    }
+    let tmp = path.with_extension("jsonl.tmp");
+    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
+    Ok(())
+}
+
 impl ResultWriter {
     /// Opens `path` for appending (creating it and its folder), first ending a line an
     /// interruption left unfinished.

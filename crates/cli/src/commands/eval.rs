@@ -12,7 +12,7 @@ use msreg::{DescriptorChoice, DescriptorKind, EstimatorKind, NormalsTowards};
 use msreg_bench::datasets::{Dataset, LoadOptions};
 use msreg_bench::eval::plots::{Comparison, Method, methods_beside};
 use msreg_bench::eval::sweep::{self, Sweep};
-use msreg_bench::eval::{EvalConfig, Progress, Silent, run_with};
+use msreg_bench::eval::{EvalConfig, Progress, Shard, Silent, merge, run_with};
 use msreg_bench::metrics::SuccessThresholds;
 use msreg_bench::perturb::Perturbation;
 use msreg_bench::splits::Split;
@@ -88,6 +88,15 @@ pub struct EvalArgs {
     /// Evaluate only the first N pairs.
     #[arg(long)]
     max_pairs: Option<usize>,
+    /// Evaluate only shard I of N (0-based): the pairs at positions I, I + N, I + 2N, … in
+    /// dataset order, one machine each (bench/eval/slurm-array.sh, bench/eval/k8s-indexed-job.yaml);
+    /// `--merge` joins the shards' --json files. Give each shard its own --json.
+    #[arg(long, value_name = "I/N", conflicts_with_all = ["merge", "sweep"])]
+    shard: Option<String>,
+    /// Evaluate nothing: join the --json files of the shards of this run (the same flags,
+    /// --shard aside) into its results, table and charts, as if it had run unsharded.
+    #[arg(long, value_name = "FILE", num_args = 1.., conflicts_with = "sweep")]
+    merge: Vec<PathBuf>,
     /// Seed of every random choice.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -203,6 +212,7 @@ fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
     c.split = args.split.as_deref().map(|s| Split::load(s, &args.data_root)).transpose()?;
     c.jobs = args.jobs.unwrap_or_else(|| (rayon::current_num_threads() / 2).max(1));
     c.max_pairs = args.max_pairs;
+    c.shard = args.shard.as_deref().map(Shard::parse).transpose()?;
     let stem = stem(&c);
     c.json_path = args.json.clone().unwrap_or_else(|| args.out.join(format!("{stem}.jsonl")));
     c.cache_dir = args.out.join("cache");
@@ -262,7 +272,11 @@ pub(crate) fn run_command(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     if let Some(spec) = &args.sweep {
         return run_sweep_command(args, &c, &Sweep::parse(spec)?);
     }
-    let report = run_with(&c, progress(args).as_ref())?;
+    let report = if args.merge.is_empty() {
+        run_with(&c, progress(args).as_ref())?
+    } else {
+        merge(&c, &args.merge)?
+    };
     let stem = stem(&c);
     let md_path = args.markdown.clone().unwrap_or_else(|| args.out.join(format!("{stem}.md")));
     if let Some(dir) = md_path.parent().filter(|d| !d.as_os_str().is_empty()) {
