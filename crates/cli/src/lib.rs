@@ -26,6 +26,7 @@ pub use commands::udge_preview::UdgePreviewArgs;
 
 /// The user's commands.
 #[derive(Debug, clap::Subcommand)]
+#[allow(clippy::large_enum_variant, reason = "parsed once per process")]
 pub enum Command {
     /// Register two point clouds (PLY, PCD, XYZ/TXT/CSV, VTK, OFF/OBJ meshes).
     Register(RegisterArgs),
