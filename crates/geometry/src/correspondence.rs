@@ -18,7 +18,9 @@ pub struct Correspondence {
 /// Column-aligned matched points (`src[k]` ↔ `tgt[k]`) in f64, the input of every
 /// [`crate::ports::RobustEstimator`].
 ///
-/// Invariant: both sides have the same length.
+/// Invariants, held from construction so that estimators need not check them: both sides
+/// have the same length, at most `u32::MAX` matches (inlier lists are `u32` indices), and
+/// every coordinate is finite.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct MatchedPoints {
     src: Vec<Point3<f64>>,
@@ -29,16 +31,19 @@ impl MatchedPoints {
     /// Pairs `src[k]` with `tgt[k]`.
     ///
     /// # Errors
-    /// [`Error::LengthMismatch`] if the sides differ in length.
+    /// [`Error::LengthMismatch`] if the sides differ in length, [`Error::InvalidParameter`]
+    /// for a non-finite coordinate or more than `u32::MAX` matches.
     pub fn new(src: Vec<Point3<f64>>, tgt: Vec<Point3<f64>>) -> Result<Self> {
+        const OP: &str = "MatchedPoints::new";
         if src.len() != tgt.len() {
             return Err(Error::LengthMismatch {
-                op: "MatchedPoints::new",
+                op: OP,
                 what: "tgt",
                 got: tgt.len(),
                 expected: src.len(),
             });
         }
+        check_invariants(OP, &src, &tgt)?;
         Ok(Self { src, tgt })
     }
 
@@ -65,6 +70,7 @@ impl MatchedPoints {
             s.push(ps.cast::<f64>());
             t.push(pt.cast::<f64>());
         }
+        check_invariants("MatchedPoints::from_correspondences", &s, &t)?;
         Ok(Self { src: s, tgt: t })
     }
 
@@ -105,6 +111,27 @@ impl MatchedPoints {
     }
 }
 
+/// At most `u32::MAX` matches, every coordinate finite.
+fn check_invariants(op: &'static str, src: &[Point3<f64>], tgt: &[Point3<f64>]) -> Result<()> {
+    if u32::try_from(src.len()).is_err() {
+        return Err(Error::InvalidParameter {
+            op,
+            name: "number of matches",
+            value: src.len().to_string(),
+            reason: "inlier indices are u32: at most u32::MAX matches",
+        });
+    }
+    if let Some(bad) = src.iter().chain(tgt).find(|p| !p.iter().all(|v| v.is_finite())) {
+        return Err(Error::InvalidParameter {
+            op,
+            name: "point",
+            value: format!("{:?}", bad.coords.as_slice()),
+            reason: "every coordinate must be finite",
+        });
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -122,5 +149,20 @@ mod tests {
             MatchedPoints::from_correspondences(&a, &b, &[Correspondence { src: 0, tgt: 1 }])
                 .is_err()
         );
+    }
+
+    #[test]
+    fn non_finite_points_never_make_matches() {
+        let bad = Point3::new(0.0, f64::NAN, 0.0);
+        let err = MatchedPoints::new(vec![bad], vec![Point3::origin()]).unwrap_err();
+        assert!(err.to_string().contains("finite"), "{err}");
+        assert!(
+            MatchedPoints::new(vec![Point3::origin()], vec![Point3::new(f64::INFINITY, 0.0, 0.0)])
+                .is_err()
+        );
+        let a = PointCloud::new(vec![Point3::new(f32::NAN, 0.0, 0.0)]);
+        let b = PointCloud::new(vec![Point3::origin()]);
+        let c = [Correspondence { src: 0, tgt: 0 }];
+        assert!(MatchedPoints::from_correspondences(&a, &b, &c).is_err());
     }
 }

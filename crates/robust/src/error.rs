@@ -86,11 +86,11 @@ pub enum Error {
 /// `Result` with this crate's [`Error`].
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
-/// The checks every estimator makes on its input: at least `needed` matches, indices that fit
-/// a `u32` (inlier lists), finite coordinates.
+/// At least `needed` matches (`MatchedPoints` itself guarantees finite coordinates and
+/// `u32`-indexable lengths).
 ///
 /// # Errors
-/// [`Error::TooFewCorrespondences`] or [`Error::InvalidInput`], naming `op`.
+/// [`Error::TooFewCorrespondences`], naming `op`.
 pub(crate) fn check_matches(
     op: &'static str,
     matches: &msreg_geometry::MatchedPoints,
@@ -99,23 +99,6 @@ pub(crate) fn check_matches(
     let n = matches.len();
     if n < needed {
         return Err(Error::TooFewCorrespondences { op, needed, got: n });
-    }
-    if u32::try_from(n).is_err() {
-        return Err(Error::InvalidInput {
-            op,
-            name: "matches",
-            value: n.to_string(),
-            reason: "inlier indices are u32: at most u32::MAX matches",
-        });
-    }
-    let (src, tgt) = (matches.src(), matches.tgt());
-    if let Some(bad) = src.iter().chain(tgt).find(|p| !p.iter().all(|v| v.is_finite())) {
-        return Err(Error::InvalidInput {
-            op,
-            name: "point",
-            value: format!("{:?}", bad.coords.as_slice()),
-            reason: "every coordinate must be finite",
-        });
     }
     Ok(())
 }

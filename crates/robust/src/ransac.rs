@@ -220,37 +220,12 @@ impl Ransac {
     /// (all samples degenerate or rejected) the transform is the identity.
     ///
     /// # Errors
-    /// - [`Error::TooFewCorrespondences`] for fewer matches than the sample size;
-    /// - [`Error::InvalidInput`] for a non-finite coordinate or more than `u32::MAX` matches.
+    /// [`Error::TooFewCorrespondences`] for fewer matches than the sample size (finite
+    /// coordinates and `u32` indices are `MatchedPoints`' own invariants).
     pub fn run(&self, matches: &MatchedPoints) -> Result<RansacOutcome> {
-        const OP: &str = "Ransac::estimate";
         let config = &self.config;
+        crate::error::check_matches("Ransac::estimate", matches, config.sample_size)?;
         let n = matches.len();
-        if n < config.sample_size {
-            return Err(Error::TooFewCorrespondences {
-                op: OP,
-                needed: config.sample_size,
-                got: n,
-            });
-        }
-        if u32::try_from(n).is_err() {
-            return Err(Error::InvalidInput {
-                op: OP,
-                name: "matches",
-                value: n.to_string(),
-                reason: "inlier indices are u32: at most u32::MAX matches",
-            });
-        }
-        if let Some(bad) =
-            matches.src().iter().chain(matches.tgt()).find(|p| !p.iter().all(|v| v.is_finite()))
-        {
-            return Err(Error::InvalidInput {
-                op: OP,
-                name: "point",
-                value: format!("{:?}", bad.coords.as_slice()),
-                reason: "every coordinate must be finite",
-            });
-        }
 
         let problem = Problem {
             src: matches.src(),
@@ -712,8 +687,8 @@ mod tests {
         let mut bad = vec![p(0.0), p(1.0), Point3::new(0.0, 1.0, 0.0)];
         let good = bad.clone();
         bad[1].x = f64::INFINITY;
-        let m = MatchedPoints::new(bad, good).unwrap();
-        assert!(matches!(ransac.estimate(&m), Err(Error::InvalidInput { .. })));
+        // Non-finite input never reaches an estimator: `MatchedPoints` refuses it.
+        assert!(MatchedPoints::new(bad, good).is_err());
     }
 
     #[test]

@@ -122,30 +122,14 @@ impl Teaser {
     /// threads, unless the clique search hits its time limit.
     ///
     /// # Errors
-    /// [`Error::InvalidInput`] for a non-finite coordinate or more than `u32::MAX` matches.
-    /// Too few or degenerate correspondences are not errors: they give an invalid estimate.
+    /// None today from the input (finite coordinates and `u32` indices are `MatchedPoints`'
+    /// invariants; too few or degenerate correspondences give an invalid estimate); the
+    /// `Result` is for a stage that fails.
     pub fn run(&self, matches: &MatchedPoints) -> Result<TeaserOutcome> {
-        const OP: &str = "Teaser::estimate";
         let started = Instant::now();
         let config = &self.config;
         let (src, dst) = (matches.src(), matches.tgt());
         let n = matches.len();
-        if u32::try_from(n).is_err() {
-            return Err(Error::InvalidInput {
-                op: OP,
-                name: "matches",
-                value: n.to_string(),
-                reason: "indices are u32: at most u32::MAX matches",
-            });
-        }
-        if let Some(bad) = src.iter().chain(dst).find(|p| !p.iter().all(|v| v.is_finite())) {
-            return Err(Error::InvalidInput {
-                op: OP,
-                name: "point",
-                value: format!("{:?}", bad.coords.as_slice()),
-                reason: "every coordinate must be finite",
-            });
-        }
         let mut timings = StageTimings::default();
         let mut outcome = Partial::new(started);
         if n < MIN_CORRESPONDENCES {
@@ -416,7 +400,7 @@ mod tests {
         let mut bad = vec![p(0.0), p(1.0), Point3::new(0.0, 1.0, 0.0)];
         let good = bad.clone();
         bad[0].z = f64::NAN;
-        let m = MatchedPoints::new(bad, good).unwrap();
-        assert!(matches!(t.run(&m), Err(Error::InvalidInput { .. })));
+        // Non-finite input never reaches an estimator: `MatchedPoints` refuses it.
+        assert!(MatchedPoints::new(bad, good).is_err());
     }
 }
