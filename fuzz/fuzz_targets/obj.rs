@@ -3,7 +3,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use msreg_geometry::io::{Format, parse_cloud, parse_mesh};
+use msreg_io::{Format, parse_cloud, parse_mesh};
 
 fuzz_target!(|data: &[u8]| {
     if let Ok((cloud, report)) = parse_cloud(data, Format::Obj, "fuzz") {

@@ -3,7 +3,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use msreg_geometry::io::{Format, parse_cloud};
+use msreg_io::{Format, parse_cloud};
 
 fuzz_target!(|data: &[u8]| {
     if let Ok((cloud, report)) = parse_cloud(data, Format::Xyz, "fuzz") {

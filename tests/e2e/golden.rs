@@ -6,9 +6,9 @@ use std::path::PathBuf;
 
 use msreg::{NormalsTowards, PipelineConfig, classical, downsample_with_normals};
 use msreg_bench::fixtures::{SYNTHETIC_PAIR_VOXEL_M, synthetic_pair, synthetic_render};
-use msreg_geometry::io::{read_cloud, read_transform};
 use msreg_geometry::ports::Refiner as _;
 use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
+use msreg_io::{read_cloud, read_transform};
 use msreg_robust::{Icp, IcpConfig};
 use nalgebra::{Isometry3, Vector3};
 

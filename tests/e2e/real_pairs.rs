@@ -2,8 +2,8 @@ use std::path::Path;
 
 use msreg::{Evaluation, PipelineConfig, auto_base_voxel, classical, evaluate};
 use msreg_geometry::PointCloud;
-use msreg_geometry::io::gt_log::read_gt_log;
-use msreg_geometry::io::{read_cloud, read_named_poses, read_transform};
+use msreg_io::gt_log::read_gt_log;
+use msreg_io::{read_cloud, read_named_poses, read_transform};
 use msreg_tests::shared_data;
 use nalgebra::Isometry3;
 
@@ -94,7 +94,7 @@ fn bunny_scans() {
 fn libpointmatcher_car() {
     let Some(data) = shared_data() else { return };
     let dir = data.join("lidar/libpointmatcher");
-    let poses = msreg_geometry::io::read_pose_list_csv(&dir.join("carCloudList.csv")).unwrap();
+    let poses = msreg_io::read_pose_list_csv(&dir.join("carCloudList.csv")).unwrap();
     let pose = |name: &str| poses.iter().find(|(n, _)| n == name).unwrap().1;
     let src = read_cloud(&dir.join("car_cloud401.csv")).unwrap();
     let tgt = read_cloud(&dir.join("car_cloud400.csv")).unwrap();

@@ -10,10 +10,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use msreg_geometry::PointCloud;
-use msreg_geometry::io::write_ply;
 use msreg_geometry::synthetic::demo_pair;
 use msreg_geometry::transform::matrix_rows;
 use msreg_geometry::voxel::{VoxelMode, voxelize};
+use msreg_io::write_ply;
 
 fn xtask(args: &[&std::ffi::OsStr]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_xtask")).args(args).output().unwrap()
@@ -165,7 +165,7 @@ fn udge_preview_writes_pairs_with_coloured_positives() {
         assert!(std::fs::metadata(png).unwrap().len() > 1000, "{png}");
     }
     for f in files.iter().filter(|f| f.ends_with(".ply")) {
-        let cloud = msreg_geometry::io::read_cloud(Path::new(f)).unwrap();
+        let cloud = msreg_io::read_cloud(Path::new(f)).unwrap();
         let colors = cloud.colors().unwrap();
         let grey = colors.iter().filter(|c| c[0] == c[1] && c[1] == c[2]).count();
         assert!(grey < colors.len(), "{f}: some points are coloured as positives");
@@ -534,10 +534,7 @@ fn register_and_the_one_call_api_give_the_same_transform_on_redkitchen() {
         .seed(3)
         .build()
         .unwrap()
-        .register(
-            &msreg_geometry::io::read_cloud(&src).unwrap(),
-            &msreg_geometry::io::read_cloud(&tgt).unwrap(),
-        )
+        .register(&msreg_io::read_cloud(&src).unwrap(), &msreg_io::read_cloud(&tgt).unwrap())
         .unwrap();
     assert!(registered.valid());
     let rows = matrix_rows(&registered.t_tgt_from_src());

@@ -44,9 +44,13 @@ pub enum Error {
     /// A picture cannot be drawn (empty clouds, empty layout).
     #[error("render: {0}")]
     Render(String),
-    /// A geometric value is invalid (e.g. a matrix that is not a rigid transform).
+    /// A geometric value is invalid (e.g. descriptors that do not match their cloud).
     #[error(transparent)]
     Geometry(#[from] msreg_geometry::Error),
+    /// A point-cloud or pose file could not be read, parsed or written (e.g. a ground-truth
+    /// matrix that is not a rigid transform).
+    #[error(transparent)]
+    File(#[from] msreg_io::Error),
     /// A registration stage failed (the pipeline of the `msreg` facade).
     #[error(transparent)]
     Pipeline(Box<msreg::Error>),

@@ -15,7 +15,7 @@
 //! - [`splits`]: the fixed train / validation / test split of a data folder, and the check
 //!   that a pair is not made of scans a model trained on.
 //!
-//! The 3DMatch `gt.log` format is read by `msreg_geometry::io::gt_log`, since training-pair
+//! The 3DMatch `gt.log` format is read by `msreg_io::gt_log`, since training-pair
 //! sources need it too. The pipeline that produces the results (`cargo xtask eval`) lives in
 //! the composition root, `xtask`.
 

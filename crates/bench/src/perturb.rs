@@ -576,8 +576,8 @@ fn crop_to_overlap(
 mod tests {
     use std::path::{Path, PathBuf};
 
-    use msreg_geometry::io::write_ply;
     use msreg_geometry::transform::rotation_error_deg;
+    use msreg_io::write_ply;
 
     use super::*;
     use crate::datasets::{CloudSource, Fragment};

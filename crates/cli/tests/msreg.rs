@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use msreg_geometry::PointCloud;
-use msreg_geometry::io::write_ply;
 use msreg_geometry::synthetic::demo_pair;
 use msreg_geometry::voxel::{VoxelMode, voxelize};
+use msreg_io::write_ply;
 
 /// A scratch folder outside the repository, the binary's working directory.
 fn scratch(name: &str) -> PathBuf {

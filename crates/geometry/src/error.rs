@@ -1,51 +1,13 @@
 //! The crate's one error type.
 
-use std::path::PathBuf;
-
 /// Everything that can go wrong in `msreg-geometry`.
 ///
-/// Variants carry the operation or file and the sizes involved, so a message alone tells a
-/// user what to fix.
+/// Variants carry the operation and the sizes or values involved, so a message alone tells a
+/// user what to fix. Files are not the domain's business: reading and writing them, and their
+/// errors, are `msreg-io`'s.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
-    /// The operating system refused a read or a write.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file being read or written.
-        path: PathBuf,
-        /// The underlying error.
-        source: std::io::Error,
-    },
-    /// A file's content does not follow its format.
-    #[error("{path}: {message}")]
-    Parse {
-        /// The file being parsed (`<memory>` for in-memory input).
-        path: PathBuf,
-        /// What is wrong, and where (line or byte offset) when known.
-        message: String,
-    },
-    /// A file uses a format or a feature of a format that msreg does not read.
-    #[error("{path}: unsupported: {message}")]
-    Unsupported {
-        /// The file.
-        path: PathBuf,
-        /// What is not supported.
-        message: String,
-    },
-    /// An input is larger than a limit that bounds the memory a reader may allocate (see
-    /// [`crate::io::limits`]).
-    #[error("{path}: {what} is {size} bytes, over the limit of {limit} bytes")]
-    TooLarge {
-        /// The file.
-        path: PathBuf,
-        /// What is too large (the file, its decompressed content, ...).
-        what: &'static str,
-        /// Its size, bytes (for a stream cut off at the limit, the limit plus one).
-        size: u64,
-        /// The limit, bytes.
-        limit: u64,
-    },
     /// An operation needs at least `needed` points (or items) and got `got`.
     #[error("{op}: needs at least {needed} points, got {got}")]
     TooFewPoints {

@@ -2,8 +2,8 @@
 //!
 //! The centre of msreg's hexagon: the domain types (point clouds, descriptors,
 //! correspondences, rigid transforms), the [`ports`] every pipeline stage implements, and the
-//! geometric building blocks that need no learning, plus the point-cloud, mesh and pose file
-//! I/O ([`io`]).
+//! geometric building blocks that need no learning. It reads and writes no file: the file
+//! formats are adapters of their own, in `msreg-io`.
 //!
 //! ```
 //! use msreg_geometry::{PointCloud, transform::rotation_error_deg};
@@ -21,7 +21,6 @@ pub mod correspondence;
 pub mod descriptors;
 pub mod error;
 pub mod fpfh;
-pub mod io;
 pub mod matcher;
 pub mod neighbors;
 pub mod normals;

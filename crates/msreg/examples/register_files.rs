@@ -8,7 +8,7 @@
 use std::path::Path;
 
 use msreg::{EstimatorKind, Registration};
-use msreg_geometry::io::read_cloud;
+use msreg_io::read_cloud;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();

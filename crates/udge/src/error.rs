@@ -9,9 +9,12 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
-    /// A geometric operation or a file reader failed.
+    /// A geometric operation failed.
     #[error(transparent)]
     Geometry(#[from] msreg_geometry::Error),
+    /// A point-cloud, mesh or pose file could not be read, parsed or written.
+    #[error(transparent)]
+    File(#[from] msreg_io::Error),
     /// A file or folder could not be listed or read.
     #[error("{path}: {source}")]
     Io {

@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use msreg_geometry::PointCloud;
-use msreg_geometry::io::write_ply;
 use msreg_geometry::ports::PairSource;
+use msreg_io::write_ply;
 
 use crate::error::{Error, Result};
 
@@ -19,7 +19,7 @@ const UNMATCHED: [u8; 3] = [150, 150, 150];
 ///
 /// # Errors
 /// [`Error::NoData`] for an empty source, [`Error::Source`] if a pair cannot be made,
-/// [`Error::Io`] / [`Error::Geometry`] if a file cannot be written.
+/// [`Error::Io`] / [`Error::File`] if a file cannot be written.
 pub fn preview_pairs(
     source: &impl PairSource,
     n: usize,

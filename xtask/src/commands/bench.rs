@@ -9,12 +9,12 @@ use anyhow::Context as _;
 use clap::{Args, Subcommand};
 use msreg::{NormalsTowards, downsample_with_normals};
 use msreg_geometry::fpfh::{FpfhConfig, compute_fpfh};
-use msreg_geometry::io::gt_log::read_gt_log;
-use msreg_geometry::io::read_cloud;
 use msreg_geometry::matcher::{MatcherConfig, MutualMatcher};
 use msreg_geometry::ports::{FeatureMatcher as _, Refiner as _, RobustEstimator as _};
 use msreg_geometry::transform::{matrix_rows, rotation_error_deg, translation_error_m};
 use msreg_geometry::{MatchedPoints, PointCloud};
+use msreg_io::gt_log::read_gt_log;
+use msreg_io::read_cloud;
 use msreg_robust::{Icp, IcpConfig, Ransac, RansacConfig};
 use serde_json::json;
 
@@ -265,7 +265,7 @@ fn fpfh_agreement(
     let ours = compute_fpfh(&down, &config)?;
     let cloud_file = root.join("target/bench_fpfh_cloud.ply");
     let ours_file = root.join("target/bench_fpfh_ours.txt");
-    msreg_geometry::io::write_ply(&cloud_file, &down)?;
+    msreg_io::write_ply(&cloud_file, &down)?;
     let text: String = (0..ours.len())
         .map(|i| ours.row(i).iter().map(|v| format!("{v:.6}")).collect::<Vec<_>>().join(" ") + "\n")
         .collect();

@@ -5,8 +5,8 @@ use std::path::Path;
 use std::process::ExitCode;
 
 use anyhow::Context as _;
-use msreg_geometry::io::write_ply;
 use msreg_geometry::transform::matrix_rows;
+use msreg_io::write_ply;
 
 /// Writes `fixtures/synthetic-pair/{src.ply, tgt.ply, T_tgt_from_src.txt}` and
 /// `fixtures/render/synthetic-pair.png`.

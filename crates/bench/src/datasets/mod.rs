@@ -26,7 +26,7 @@ pub mod threedmatch;
 use std::path::{Path, PathBuf};
 
 use msreg_geometry::PointCloud;
-use msreg_geometry::io::read_cloud;
+use msreg_io::read_cloud;
 use nalgebra::{Isometry3, Matrix6};
 
 use crate::error::{Error, Result};
@@ -36,7 +36,7 @@ use crate::perturb::PointEdit;
 /// Where a fragment's points come from.
 #[derive(Debug, Clone, PartialEq)]
 pub enum CloudSource {
-    /// A point-cloud file any `msreg_geometry::io` reader handles.
+    /// A point-cloud file any `msreg_io` reader handles.
     File(PathBuf),
     /// A 16-bit depth image, back-projected with a pinhole model.
     Depth(rgbd::DepthFrame),
@@ -209,7 +209,7 @@ impl LoadOptions {
 ///
 /// # Errors
 /// [`Error::Dataset`] if `root` is not a folder, an option is invalid or the layout is not
-/// the dataset's; [`Error::Parse`] / [`Error::Geometry`] for a malformed ground-truth file.
+/// the dataset's; [`Error::Parse`] / [`Error::File`] for a malformed ground-truth file.
 pub fn load(dataset: Dataset, root: &Path, options: &LoadOptions) -> Result<PairList> {
     if !root.is_dir() && dataset != Dataset::Pairs {
         return Err(Error::Dataset { path: root.to_path_buf(), message: "not a folder".into() });
@@ -246,7 +246,7 @@ pub fn load(dataset: Dataset, root: &Path, options: &LoadOptions) -> Result<Pair
 /// [`Fragment::t_applied`].
 ///
 /// # Errors
-/// [`Error::Geometry`] if the file cannot be read or parsed; [`Error::Dataset`] for a depth
+/// [`Error::File`] if the file cannot be read or parsed; [`Error::Dataset`] for a depth
 /// image that is not 16-bit or has no valid pixel; [`Error::InvalidInput`] if an edit leaves
 /// no point.
 pub fn load_fragment(fragment: &Fragment) -> Result<PointCloud> {

@@ -1,11 +1,11 @@
 //! An explicit pair list, for folders that follow no benchmark layout (a moved copy of a
 //! fragment, pairs converted from arrays): one problem per line,
 //! `scene src tgt T_tgt_from_src.txt`, paths relative to the data root, `#` comments. The
-//! ground-truth file is a 4×4 matrix (`msreg_geometry::io::read_transform`).
+//! ground-truth file is a 4×4 matrix (`msreg_io::read_transform`).
 
 use std::path::Path;
 
-use msreg_geometry::io::read_transform;
+use msreg_io::read_transform;
 
 use super::{CloudSource, EvalPair, Fragment, PairList, file_name, read_text};
 use crate::error::{Error, Result};
@@ -15,7 +15,7 @@ use crate::error::{Error, Result};
 ///
 /// # Errors
 /// [`Error::Io`] if the list cannot be read, [`Error::Parse`] for a line without 4 fields,
-/// [`Error::Geometry`] for a malformed ground-truth matrix.
+/// [`Error::File`] for a malformed ground-truth matrix.
 pub fn load(root: &Path, list_path: &Path) -> Result<PairList> {
     let text = read_text(list_path)?;
     let mut list = PairList::default();

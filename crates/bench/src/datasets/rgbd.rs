@@ -2,7 +2,7 @@
 //!
 //! - **Redwood-style folders** (../shared/data/rgbd): `depth/*.png` (the frame order of
 //!   `rgbd.match` when present, else name order), `trajectory.log` (records `k k n` + the 4×4
-//!   `T_world_from_camera` of frame `k`, read with `msreg_geometry::io::gt_log`) and optionally
+//!   `T_world_from_camera` of frame `k`, read with `msreg_io::gt_log`) and optionally
 //!   `intrinsics.txt` (`fx`, `fy`, `cx`, `cy`, `depth_scale` as `key value` lines; default the
 //!   ROS camera, depth in millimetres).
 //! - **Raw TUM RGB-D** (../shared/SPEC.md §6.4): `depth.txt` (`timestamp path`),
@@ -18,7 +18,7 @@
 use std::path::{Path, PathBuf};
 
 use msreg_geometry::PointCloud;
-use msreg_geometry::io::gt_log::read_gt_log;
+use msreg_io::gt_log::read_gt_log;
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion};
 
 use super::{

@@ -3,10 +3,10 @@
 //! Pose files recognised in the folder (or in each sub-folder):
 //!
 //! - `poses_world_from_scan.txt`: a name line then the 4×4 `T_world_from_scan`, repeated
-//!   (`msreg_geometry::io::read_named_poses`);
+//!   (`msreg_io::read_named_poses`);
 //! - a Stanford `*.conf`: `bmesh <file> tx ty tz qx qy qz qw` lines ([`parse_conf`]);
 //! - libpointmatcher's `*List.csv` with `gT00 … gT33` columns
-//!   (`msreg_geometry::io::read_pose_list_csv`); a list without those columns has no usable
+//!   (`msreg_io::read_pose_list_csv`); a list without those columns has no usable
 //!   pose and is reported.
 //!
 //! Scans are paired in the pose file's order: scan `k + gap` (source) onto scan `k`
@@ -14,7 +14,7 @@
 
 use std::path::{Path, PathBuf};
 
-use msreg_geometry::io::{read_named_poses, read_pose_list_csv};
+use msreg_io::{read_named_poses, read_pose_list_csv};
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 
 use super::{

@@ -10,7 +10,7 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use msreg_geometry::io::gt_log::read_gt_log;
+use msreg_io::gt_log::read_gt_log;
 
 use super::{CloudSource, EvalPair, Fragment, PairList, file_name, first_integer, sorted_files};
 use crate::error::Result;

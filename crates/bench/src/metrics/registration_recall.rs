@@ -10,7 +10,7 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use msreg_geometry::io::gt_log::GtPair;
+use msreg_io::gt_log::GtPair;
 use nalgebra::{Isometry3, Matrix6, Vector6};
 
 use crate::error::{Error, Result};
@@ -320,7 +320,7 @@ mod tests {
             return;
         }
         let info = read_gt_info(&dir.join("gt.info")).unwrap();
-        let gt = msreg_geometry::io::gt_log::read_gt_log(&dir.join("gt.log")).unwrap();
+        let gt = msreg_io::gt_log::read_gt_log(&dir.join("gt.log")).unwrap();
         assert_eq!(info.len(), gt.len());
         assert!(
             info.iter()

@@ -5,8 +5,8 @@ use std::path::Path;
 
 use msreg_bench::datasets::{CloudSource, Dataset, LoadOptions, load, load_fragment};
 use msreg_geometry::PointCloud;
-use msreg_geometry::io::write_ply;
 use msreg_geometry::transform::{matrix_rows, rotation_error_deg, translation_error_m};
+use msreg_io::write_ply;
 use nalgebra::{Isometry3, Point3, Vector3};
 
 use crate::temp_dir;

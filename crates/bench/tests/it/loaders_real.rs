@@ -3,8 +3,8 @@
 
 use msreg_bench::datasets::scans::parse_conf;
 use msreg_bench::datasets::{CloudSource, Dataset, LoadOptions, load, load_fragment};
-use msreg_geometry::io::read_named_poses;
 use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
+use msreg_io::read_named_poses;
 use msreg_tests::shared_data;
 
 #[test]
@@ -24,8 +24,7 @@ fn threedmatch_keeps_the_one_pair_with_both_fragments() {
     assert_eq!(missing_scenes, 6);
     // Every other redkitchen pair is skipped for a missing fragment.
     let gt =
-        msreg_geometry::io::gt_log::read_gt_log(&data.join("3dmatch/7-scenes-redkitchen/gt.log"))
-            .unwrap();
+        msreg_io::gt_log::read_gt_log(&data.join("3dmatch/7-scenes-redkitchen/gt.log")).unwrap();
     let skipped_kitchen = list.skipped.iter().filter(|s| s.scene == "7-scenes-redkitchen").count();
     assert_eq!(skipped_kitchen, gt.len() - 1);
     assert!(list.skipped.iter().all(|s| s.item == "scene" || s.reason.contains("missing")));

@@ -14,9 +14,9 @@ use msreg::{
 };
 use msreg_bench::render::{RegistrationView, RenderConfig, render_registration, save_png};
 use msreg_geometry::PointCloud;
-use msreg_geometry::io::{read_cloud, read_transform, write_ply};
 use msreg_geometry::synthetic::demo_pair;
 use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
+use msreg_io::{read_cloud, read_transform, write_ply};
 use msreg_model::MsSvConvExtractor;
 use nalgebra::Isometry3;
 

@@ -10,9 +10,9 @@ use msreg::{
     DescriptorChoice, DescriptorKind, EstimatorKind, NormalsTowards, Registration, evaluate,
 };
 use msreg_bench::render::{RegistrationView, RenderConfig, render_registration, save_png};
-use msreg_geometry::io::{read_cloud, read_transform, write_ply};
 use msreg_geometry::ports::DescriptorExtractor as _;
 use msreg_geometry::transform::matrix_rows;
+use msreg_io::{read_cloud, read_transform, write_ply};
 use msreg_robust::{MaxCliqueMode, RotationTimGraph, ScaleMode, TeaserConfig};
 use serde_json::json;
 

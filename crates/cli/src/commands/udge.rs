@@ -15,7 +15,7 @@ use anyhow::Context as _;
 use clap::Args;
 use msreg_bench::datasets::rgbd::{DepthFrame, Intrinsics, TUM_DEPTH_UNITS_PER_M, read_intrinsics};
 use msreg_bench::splits::frame_stem;
-use msreg_geometry::io::{Format, write_ply};
+use msreg_io::{Format, write_ply};
 
 use super::PresetArg;
 use super::pretrain::default_checkpoint;
@@ -126,7 +126,7 @@ fn check_readable(scans: &[PathBuf]) -> anyhow::Result<()> {
     use rayon::prelude::*;
     let bad: Vec<String> = scans
         .par_iter()
-        .filter_map(|p| match msreg_geometry::io::read_cloud(p) {
+        .filter_map(|p| match msreg_io::read_cloud(p) {
             Ok(c) if !c.is_empty() => None,
             Ok(_) => Some(format!("{}: no point", p.display())),
             Err(e) => Some(format!("{e}")),
@@ -270,9 +270,7 @@ mod tests {
             ["cloud_bin_0.ply", "other.ply", "data-loose-TUM_depth.ply", "seq-depth-00000.ply"]
         );
         // The Redwood frame at 1000 units per metre lies at 1 m, the TUM one (5000) at 2 m.
-        let z = |name: &str| {
-            msreg_geometry::io::read_cloud(&frames.join(name)).unwrap().positions()[0].z
-        };
+        let z = |name: &str| msreg_io::read_cloud(&frames.join(name)).unwrap().positions()[0].z;
         assert_eq!((z("seq-depth-00000.ply"), z("data-loose-TUM_depth.ply")), (1.0, 2.0));
 
         let pattern = format!("{}/**/cloud_bin_*.ply", data.display());

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 
 use clap::Args;
 use msreg_bench::render::{RenderConfig, render_coloured_panels, save_png};
-use msreg_geometry::io::read_cloud;
+use msreg_io::read_cloud;
 use msreg_udge::presets::UdgeConfig;
 use msreg_udge::preview::preview_pairs;
 use msreg_udge::sources::{ScanOptions, SensorPosition, UnlabelledScans};

@@ -52,7 +52,7 @@ pub(crate) fn moved_copy_pair_by(cloud: &PointCloud, angle_deg: f64) -> Training
 /// surroundings.
 pub(crate) fn shape_cloud(seed: u64, voxel_m: f32) -> PointCloud {
     let mesh = msreg_udge::sources::procedural_shape(seed).unwrap();
-    let cloud = msreg_geometry::io::sample_surface(&mesh, 4000, seed).unwrap();
+    let cloud = msreg_io::sample_surface(&mesh, 4000, seed).unwrap();
     let c = cloud.centroid().unwrap().cast::<f32>();
     let r = cloud.positions().iter().map(|p| (p - c).norm()).fold(0f32, f32::max);
     let scaled = PointCloud::new(cloud.positions().iter().map(|p| ((p - c) / r).into()).collect());

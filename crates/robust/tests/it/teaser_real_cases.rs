@@ -12,7 +12,7 @@
 use std::path::Path;
 
 use msreg_geometry::MatchedPoints;
-use msreg_geometry::io::read_cloud;
+use msreg_io::read_cloud;
 use msreg_robust::{Teaser, TeaserConfig};
 use nalgebra::{Matrix3, Point3, UnitQuaternion, Vector3};
 

@@ -4,8 +4,8 @@
 
 use std::f64::consts::TAU;
 
-use msreg_geometry::io::TriangleMesh;
 use msreg_geometry::synthetic::random_rotation;
+use msreg_io::TriangleMesh;
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use rand::{Rng as _, SeedableRng as _};
 use rand_chacha::ChaCha8Rng;
@@ -138,7 +138,7 @@ impl MeshBuilder {
 
 #[cfg(test)]
 mod tests {
-    use msreg_geometry::io::sample_surface;
+    use msreg_io::sample_surface;
 
     use super::*;
 

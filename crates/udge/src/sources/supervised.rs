@@ -3,11 +3,11 @@
 
 use std::path::{Path, PathBuf};
 
-use msreg_geometry::io::gt_log::read_gt_log;
-use msreg_geometry::io::read_cloud;
 use msreg_geometry::neighbors::KdTree3;
 use msreg_geometry::ports::{PairSource, TrainingPair};
 use msreg_geometry::{Correspondence, PointCloud};
+use msreg_io::gt_log::read_gt_log;
+use msreg_io::read_cloud;
 use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion};
 use rand::seq::SliceRandom as _;
 use serde::Deserialize;
@@ -136,7 +136,7 @@ impl SupervisedPairs {
     /// Records naming an absent fragment are skipped (and counted in a `tracing` message).
     ///
     /// # Errors
-    /// [`Error::Io`] / [`Error::Geometry`] for unreadable folders or `gt.log` files,
+    /// [`Error::Io`] / [`Error::File`] for unreadable folders or `gt.log` files,
     /// [`Error::NoData`] when no listed pair has both fragments, and
     /// [`Error::InvalidConfig`] for a bad configuration.
     pub fn open(root: &Path, config: SupervisedConfig) -> Result<Self> {
@@ -186,7 +186,7 @@ impl SupervisedPairs {
     /// Pair `index` under `seed`, with its maps.
     ///
     /// # Errors
-    /// [`Error::IndexOutOfRange`], [`Error::Geometry`] for unreadable fragments,
+    /// [`Error::IndexOutOfRange`], [`Error::File`] for unreadable fragments,
     /// [`Error::InsufficientOverlap`] when the pair overlaps too little, and transform errors.
     pub fn sample(&self, index: usize, seed: u64) -> Result<SupervisedSample> {
         check_index(index, self.items.len())?;

@@ -6,11 +6,11 @@
 use std::path::{Path, PathBuf};
 
 use msreg_geometry::PointCloud;
-use msreg_geometry::io::{Format, read_cloud, read_mesh, sample_surface};
 use msreg_geometry::neighbors::KdTree3;
 use msreg_geometry::normals::{NormalConfig, NormalOrientation, estimate_normals};
 use msreg_geometry::ports::{PairSource, TrainingPair};
 use msreg_geometry::synthetic::{DepthCamera, IndoorScene, look_at};
+use msreg_io::{Format, read_cloud, read_mesh, sample_surface};
 use nalgebra::{Point3, Vector3};
 use rand::seq::index::sample;
 use rand::{Rng as _, SeedableRng as _};
@@ -176,7 +176,7 @@ impl SyntheticShapes {
     /// Shape `index`: `points_per_shape` points (with normals), in the unit sphere.
     ///
     /// # Errors
-    /// [`Error::IndexOutOfRange`], [`Error::Geometry`] for an unreadable file or a mesh
+    /// [`Error::IndexOutOfRange`], [`Error::File`] for an unreadable file or a mesh
     /// without area.
     pub fn shape(&self, index: usize) -> Result<PointCloud> {
         let n = self.options.points_per_shape;

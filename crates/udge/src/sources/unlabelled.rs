@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use msreg_geometry::io::{Format, read_cloud};
 use msreg_geometry::ports::{PairSource, TrainingPair};
+use msreg_io::{Format, read_cloud};
 use nalgebra::Point3;
 
 use super::cache::BaseCache;
@@ -110,7 +110,7 @@ impl UnlabelledScans {
     /// Scan `index` as the base its pairs are made from (normalised, pre-gridded).
     ///
     /// # Errors
-    /// [`Error::IndexOutOfRange`], [`Error::Geometry`] if the file cannot be read, and as
+    /// [`Error::IndexOutOfRange`], [`Error::File`] if the file cannot be read, and as
     /// [`PairSynthesizer::prepare_base`].
     pub fn base(&self, index: usize) -> Result<Arc<TrackedCloud>> {
         check_index(index, self.files.len())?;

@@ -1,8 +1,8 @@
 //! Bad input gives errors, never a panic or an endless loop.
 
 use msreg_geometry::PointCloud;
-use msreg_geometry::io::write_ply;
 use msreg_geometry::ports::PairSource as _;
+use msreg_io::write_ply;
 use msreg_udge::Error;
 use msreg_udge::pair::PairSynthesizer;
 use msreg_udge::param::Scalar;
@@ -46,7 +46,7 @@ fn empty_and_unreadable_inputs_are_errors() {
     let src = UnlabelledScans::from_dir(&dir, config.clone(), OPTIONS).unwrap();
     assert_eq!(src.len(), 2);
     for i in 0..2 {
-        assert!(matches!(src.pair(i, 1), Err(Error::Geometry(_))), "file {i}");
+        assert!(matches!(src.pair(i, 1), Err(Error::File(_))), "file {i}");
     }
     assert!(matches!(src.pair(2, 1), Err(Error::IndexOutOfRange { index: 2, len: 2 })));
     let synth = PairSynthesizer::new(config).unwrap();

@@ -3,8 +3,8 @@
 
 use std::sync::Arc;
 
-use msreg_geometry::io::{read_cloud, sample_surface, write_ply};
 use msreg_geometry::ports::PairSource as _;
+use msreg_io::{read_cloud, sample_surface, write_ply};
 use msreg_udge::loader::{LoaderConfig, PrefetchLoader};
 use msreg_udge::presets::{Preset, UdgeConfig};
 use msreg_udge::preview::preview_pairs;

@@ -1,10 +1,11 @@
 //! The triangle mesh type and the validation between a parsed file and it.
 
+use msreg_geometry::Error as GeometryError;
 use nalgebra::Point3;
 
-use super::parse_error;
-use super::points::RawPoints;
-use crate::error::{Error, Result};
+use crate::error::Result;
+use crate::parse_error;
+use crate::points::RawPoints;
 
 /// A mesh file as parsed: vertices (with their attributes) and triangles, not yet validated.
 #[derive(Debug, Clone, Default)]
@@ -38,10 +39,10 @@ impl TriangleMesh {
     /// A mesh of `vertices` and `triangles` (indices into `vertices`).
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`] if an index is out of range or a vertex coordinate is not
-    /// finite.
+    /// [`crate::Error::Geometry`] ([`GeometryError::InvalidParameter`]) if an index is out of
+    /// range or a vertex coordinate is not finite.
     pub fn new(vertices: Vec<Point3<f32>>, triangles: Vec<[u32; 3]>) -> Result<Self> {
-        validate(&vertices, &triangles).map_err(|reason| Error::InvalidParameter {
+        validate(&vertices, &triangles).map_err(|reason| GeometryError::InvalidParameter {
             op: "TriangleMesh::new",
             name: "mesh",
             value: reason,

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::transform::isometry_from_matrix;
+use msreg_geometry::transform::isometry_from_matrix;
 use nalgebra::{Isometry3, Matrix4};
 
 use crate::error::{Error, Result};

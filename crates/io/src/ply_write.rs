@@ -4,7 +4,8 @@ use std::io::Write as _;
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use crate::cloud::PointCloud;
+use msreg_geometry::PointCloud;
+
 use crate::error::{Error, Result};
 
 /// Writes `cloud` as binary little-endian PLY: `float x y z`, then `float nx ny nz` if the
@@ -13,7 +14,7 @@ use crate::error::{Error, Result};
 /// The file is written to a temporary file in the same directory, flushed to disk, and
 /// renamed over `path`, so a reader never sees a half-written file and a failed write leaves
 /// any previous file intact. A cloud without points writes a valid file with no vertex
-/// (which [`super::read_cloud`] then rejects as empty).
+/// (which [`crate::read_cloud`] then rejects as empty).
 ///
 /// # Errors
 /// [`Error::Io`] if the temporary file cannot be created, written or renamed.
@@ -98,7 +99,7 @@ mod tests {
     use nalgebra::{Point3, Vector3};
 
     use super::*;
-    use crate::io::{read_cloud, read_cloud_with_report};
+    use crate::{read_cloud, read_cloud_with_report};
 
     fn dir(tag: &str) -> std::path::PathBuf {
         let d = std::env::temp_dir().join(format!("msreg-io-{tag}-{}", std::process::id()));

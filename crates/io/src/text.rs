@@ -1,9 +1,9 @@
 //! Delimited text clouds (`.xyz`, `.txt`, `.csv`, `.pts`): one point per line.
 
-use super::parse_error;
-use super::points::{Attributes, RawPoints, color_channel};
-use super::scan::{is_space, lines, parse_f32, parse_f64, parse_i64, show};
 use crate::error::Result;
+use crate::parse_error;
+use crate::points::{Attributes, RawPoints, color_channel};
+use crate::scan::{is_space, lines, parse_f32, parse_f64, parse_i64, show};
 
 /// Which column holds each attribute.
 #[derive(Debug, Clone, Copy)]

@@ -1,11 +1,11 @@
 //! Legacy VTK reader: the `POINTS` of an ASCII `POLYDATA` (or `UNSTRUCTURED_GRID`) dataset,
 //! with `POINT_DATA` `NORMALS` when present.
 
-use super::limits::prealloc;
-use super::points::{Attributes, RawPoints};
-use super::scan::{Tokens, lines, show};
-use super::{parse_error, unsupported};
 use crate::error::Result;
+use crate::limits::prealloc;
+use crate::points::{Attributes, RawPoints};
+use crate::scan::{Tokens, lines, show};
+use crate::{parse_error, unsupported};
 
 /// Parses a legacy VTK file. Cells (`VERTICES`, `POLYGONS`, ...) and attributes other than
 /// point normals are skipped; parsing stops quietly at a keyword this reader does not know,

@@ -5,11 +5,11 @@ use std::collections::BTreeSet;
 use std::path::Path;
 use std::time::Instant;
 
-use msreg_geometry::io::{
+use msreg_geometry::transform::rotation_error_deg;
+use msreg_io::{
     TriangleMesh, read_cloud, read_cloud_with_report, read_mesh, read_named_poses,
     read_pose_list_csv, read_transform, sample_surface, write_ply,
 };
-use msreg_geometry::transform::rotation_error_deg;
 
 use msreg_tests::shared_data;
 

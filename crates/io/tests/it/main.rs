@@ -1,4 +1,4 @@
-//! Integration tests of `msreg-geometry`, one binary for the whole crate.
+//! Integration tests of `msreg-io`, one binary for the whole crate.
 
 // Helpers outside `#[test]` functions are test code too: a panic there is a test failure, and
 // the tables they print are the point of some tests.

@@ -1,11 +1,11 @@
 //! What every reader produces before validation, and the one place that turns it into a
 //! [`PointCloud`]: dropping non-finite points, counting them, refusing an empty result.
 
+use msreg_geometry::PointCloud;
 use nalgebra::{Point3, Vector3};
 
-use super::{Format, LoadReport, parse_error};
-use crate::cloud::PointCloud;
 use crate::error::Result;
+use crate::{Format, LoadReport, parse_error};
 
 /// Which optional attributes a reader found in the file.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]

@@ -3,12 +3,12 @@
 //! The whole body is walked, not only the `vertex` element: an element after it (the bunny
 //! scans' `range_grid`) is skipped row by row, so a file truncated there is still reported.
 
-use super::limits::{MAX_HEADER_BYTES, MAX_HEADER_ENTRIES, checked_bytes, prealloc};
-use super::mesh::{RawMesh, push_fan};
-use super::parse_error;
-use super::points::{Attributes, RawPoints, color_channel};
-use super::scan::{Tokens, parse_f32, parse_f64, parse_i64, show};
 use crate::error::Result;
+use crate::limits::{MAX_HEADER_BYTES, MAX_HEADER_ENTRIES, checked_bytes, prealloc};
+use crate::mesh::{RawMesh, push_fan};
+use crate::parse_error;
+use crate::points::{Attributes, RawPoints, color_channel};
+use crate::scan::{Tokens, parse_f32, parse_f64, parse_i64, show};
 
 /// How the body is encoded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -772,7 +772,7 @@ mod tests {
         let m = parse(&ascii("nan 2 3\n4 inf 6\n"), "m").unwrap();
         assert_eq!(m.points.len(), 2);
         assert!(m.points.positions[0].x.is_nan());
-        let err = m.points.finish("m", super::super::Format::Ply).unwrap_err();
+        let err = m.points.finish("m", crate::Format::Ply).unwrap_err();
         assert!(matches!(err, Error::Parse { .. }));
     }
 

@@ -1,20 +1,27 @@
+//! # msreg-io
+//!
+//! File formats of point clouds, meshes and poses: the adapters that read and write files,
+//! outside the domain crate (`msreg-geometry`, whose types they produce).
+//!
 //! Point-cloud, mesh and pose files: reading (PLY, PCD, XYZ/TXT/CSV, legacy VTK, OFF, OBJ,
-//! each optionally gzip-compressed), writing binary PLY, and sampling mesh surfaces.
+//! each optionally gzip-compressed), writing binary PLY, sampling mesh surfaces, and the
+//! 3DMatch `gt.log` ([`gt_log`]: training-pair sources and benchmarks both need it).
 //!
 //! Every reader takes untrusted bytes: bad input gives an [`Error`] naming the file and what
 //! is wrong (with a line number or byte offset where one is known), never a panic, and no
 //! allocation is sized by a header count alone ([`limits`]).
 //!
 //! ```
-//! use msreg_geometry::io::{Format, parse_cloud};
+//! use msreg_io::{Format, parse_cloud};
 //!
 //! let text = b"x y z\n0 0 0\n1 2 3\nnan 0 0\n";
 //! let (cloud, report) = parse_cloud(text, Format::Xyz, "inline.xyz")?;
 //! assert_eq!(cloud.len(), 2);
 //! assert_eq!(report.dropped_non_finite, 1);
-//! # Ok::<(), msreg_geometry::Error>(())
+//! # Ok::<(), msreg_io::Error>(())
 //! ```
 
+pub mod error;
 pub mod gt_log;
 mod gzip;
 pub mod limits;
@@ -33,6 +40,7 @@ mod vtk;
 
 use std::path::{Path, PathBuf};
 
+pub use error::{Error, Result};
 pub use mesh::TriangleMesh;
 pub use ply_write::write_ply;
 pub use pose::{
@@ -41,8 +49,7 @@ pub use pose::{
 };
 pub use sample::sample_surface;
 
-use crate::cloud::PointCloud;
-use crate::error::{Error, Result};
+use msreg_geometry::PointCloud;
 
 /// A file format, chosen from the file name ([`Format::from_path`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -3,14 +3,14 @@
 
 use std::path::PathBuf;
 
-use super::limits::{
+use crate::error::{Error, Result};
+use crate::limits::{
     LZF_MAX_EXPANSION, MAX_DECOMPRESSED_BYTES, MAX_HEADER_BYTES, MAX_HEADER_ENTRIES, checked_bytes,
     prealloc,
 };
-use super::points::{Attributes, RawPoints};
-use super::scan::{lines, parse_f32, parse_f64, parse_i64, show, words};
-use super::{parse_error, unsupported};
-use crate::error::{Error, Result};
+use crate::points::{Attributes, RawPoints};
+use crate::scan::{lines, parse_f32, parse_f64, parse_i64, show, words};
+use crate::{parse_error, unsupported};
 
 /// The storage type of a field (`TYPE` letter and `SIZE`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -521,7 +521,7 @@ mod tests {
         assert_eq!(p.len(), 3);
         assert_eq!(p.colors.as_ref().unwrap()[0], [0xff, 0x80, 0x01]);
         assert_eq!(p.normals.as_ref().unwrap()[2].x, 1.0);
-        let (cloud, report) = p.finish("m", super::super::Format::Pcd).unwrap();
+        let (cloud, report) = p.finish("m", crate::Format::Pcd).unwrap();
         assert_eq!((cloud.len(), report.dropped_non_finite), (2, 1));
     }
 

@@ -1,11 +1,11 @@
 //! OFF reader: `OFF`, `COFF` (per-vertex colour), `NOFF` (per-vertex normal), `CNOFF`.
 
-use super::limits::prealloc;
-use super::mesh::{RawMesh, push_fan};
-use super::points::{Attributes, RawPoints, color_channel};
-use super::scan::{Tokens, parse_f64, parse_i64, show};
-use super::{parse_error, unsupported};
 use crate::error::Result;
+use crate::limits::prealloc;
+use crate::mesh::{RawMesh, push_fan};
+use crate::points::{Attributes, RawPoints, color_channel};
+use crate::scan::{Tokens, parse_f64, parse_i64, show};
+use crate::{parse_error, unsupported};
 
 /// Parses an OFF file: header keyword, then `vertices faces edges` (on the keyword's line,
 /// on the next line, or glued to the keyword as ModelNet writes `OFF1234 5678 0`), one vertex
@@ -169,7 +169,7 @@ mod tests {
     #[test]
     fn out_of_range_indices_are_caught_by_the_mesh() {
         let raw = parse(b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n", "m").unwrap();
-        let err = crate::io::TriangleMesh::from_raw(raw, "m").unwrap_err().to_string();
+        let err = crate::TriangleMesh::from_raw(raw, "m").unwrap_err().to_string();
         assert!(err.contains("index 3 out of range"), "{err}");
     }
 }

@@ -5,9 +5,9 @@ use std::path::PathBuf;
 
 use flate2::read::MultiGzDecoder;
 
-use super::limits::MAX_DECOMPRESSED_BYTES;
-use super::parse_error;
 use crate::error::{Error, Result};
+use crate::limits::MAX_DECOMPRESSED_BYTES;
+use crate::parse_error;
 
 /// The decompressed content of a gzip file (all members, as `gzip -d` does).
 ///

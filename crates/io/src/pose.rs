@@ -3,12 +3,13 @@
 
 use std::path::Path;
 
+use msreg_geometry::Error as GeometryError;
+use msreg_geometry::transform::isometry_from_matrix;
 use nalgebra::{Isometry3, Matrix4};
 
-use super::limits::MAX_FILE_BYTES;
-use super::parse_error;
 use crate::error::{Error, Result};
-use crate::transform::isometry_from_matrix;
+use crate::limits::MAX_FILE_BYTES;
+use crate::parse_error;
 
 /// Whether a text line carries data (not blank, not a `#` comment).
 fn is_content(line: &str) -> bool {
@@ -24,10 +25,10 @@ fn numbers(line: &str) -> impl Iterator<Item = &str> {
 fn rigid(values: &[f64], name: &str, what: &str) -> Result<Isometry3<f64>> {
     let m = Matrix4::from_row_slice(values);
     isometry_from_matrix(&m).map_err(|e| match e {
-        Error::InvalidParameter { reason, .. } => {
+        GeometryError::InvalidParameter { reason, .. } => {
             parse_error(name, format!("{what}: not a rigid transform: {reason}"))
         }
-        other => other,
+        other => other.into(),
     })
 }
 
@@ -37,7 +38,7 @@ fn rigid(values: &[f64], name: &str, what: &str) -> Result<Isometry3<f64>> {
 ///
 /// # Errors
 /// [`Error::Parse`] for a non-numeric token, a count other than 12 or 16, or a matrix that is
-/// not a rigid transform within [`crate::transform::ORTHONORMAL_TOLERANCE`].
+/// not a rigid transform within [`msreg_geometry::transform::ORTHONORMAL_TOLERANCE`].
 pub fn parse_transform(text: &str, name: &str) -> Result<Isometry3<f64>> {
     let mut values = Vec::with_capacity(16);
     for (i, line) in text.lines().enumerate().filter(|(_, l)| is_content(l)) {
@@ -68,7 +69,7 @@ pub fn parse_transform(text: &str, name: &str) -> Result<Isometry3<f64>> {
 ///
 /// # Errors
 /// [`Error::Io`] if the file cannot be read, [`Error::TooLarge`] past
-/// [`super::limits::MAX_FILE_BYTES`], otherwise as [`parse_transform`].
+/// [`crate::limits::MAX_FILE_BYTES`], otherwise as [`parse_transform`].
 pub fn read_transform(path: &Path) -> Result<Isometry3<f64>> {
     parse_transform(&read_text(path)?, &path.display().to_string())
 }
@@ -206,7 +207,7 @@ mod tests {
     use nalgebra::Vector3;
 
     use super::*;
-    use crate::transform::{rotation_error_deg, translation_error_m};
+    use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
 
     #[test]
     fn parses_whitespace_comma_and_comment_forms() {

@@ -3,7 +3,7 @@
 //! must each give `Ok` or `Err`, never a panic, a hang or a huge allocation. The in-repo
 //! complement of the cargo-fuzz targets in `fuzz/`, run by every `cargo test`.
 
-use msreg_geometry::io::{Format, parse_cloud, parse_mesh};
+use msreg_io::{Format, parse_cloud, parse_mesh};
 use rand::{Rng as _, SeedableRng as _};
 use rand_chacha::ChaCha8Rng;
 

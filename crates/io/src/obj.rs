@@ -1,10 +1,10 @@
 //! Wavefront OBJ reader: `v` vertices (with optional `r g b` after x y z) and `f` faces.
 
-use super::mesh::{RawMesh, push_fan};
-use super::parse_error;
-use super::points::{Attributes, RawPoints, color_channel};
-use super::scan::{lines, parse_f32, parse_i64, show, words};
 use crate::error::Result;
+use crate::mesh::{RawMesh, push_fan};
+use crate::parse_error;
+use crate::points::{Attributes, RawPoints, color_channel};
+use crate::scan::{lines, parse_f32, parse_i64, show, words};
 
 /// Parses an OBJ file. Face corners may be `i`, `i/t`, `i//n` or `i/t/n`, with 1-based or
 /// negative (relative to the vertices so far) indices; polygons are fan-triangulated. Vertex

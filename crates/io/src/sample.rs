@@ -1,12 +1,12 @@
 //! Uniform random sampling of a mesh surface (synthetic training clouds from meshes).
 
+use msreg_geometry::{Error as GeometryError, PointCloud};
 use nalgebra::{Point3, Vector3};
 use rand::{Rng as _, SeedableRng as _};
 use rand_chacha::ChaCha8Rng;
 
-use super::mesh::{TriangleMesh, triangle_area};
-use crate::cloud::PointCloud;
-use crate::error::{Error, Result};
+use crate::error::Result;
+use crate::mesh::{TriangleMesh, triangle_area};
 
 /// `n_points` points drawn uniformly (by area) from the surface of `mesh`, each with the unit
 /// normal of its triangle (orientation from the triangle's winding).
@@ -17,16 +17,17 @@ use crate::error::{Error, Result};
 /// (`ChaCha8`). Zero-area triangles are never picked.
 ///
 /// # Errors
-/// [`Error::InvalidParameter`] if `n_points` is 0 or the mesh has zero (or non-finite) total
-/// area.
+/// [`crate::Error::Geometry`] ([`GeometryError::InvalidParameter`]) if `n_points` is 0 or
+/// the mesh has zero (or non-finite) total area.
 pub fn sample_surface(mesh: &TriangleMesh, n_points: usize, seed: u64) -> Result<PointCloud> {
     if n_points == 0 {
-        return Err(Error::InvalidParameter {
+        return Err(GeometryError::InvalidParameter {
             op: "sample_surface",
             name: "n_points",
             value: "0".to_owned(),
             reason: "must be at least 1",
-        });
+        }
+        .into());
     }
     let triangles: Vec<[Point3<f32>; 3]> =
         (0..mesh.triangles().len()).filter_map(|i| mesh.triangle(i)).collect();
@@ -43,12 +44,13 @@ pub fn sample_surface(mesh: &TriangleMesh, n_points: usize, seed: u64) -> Result
         cumulative_area.push(total);
     }
     if !(total > 0.0 && total.is_finite()) {
-        return Err(Error::InvalidParameter {
+        return Err(GeometryError::InvalidParameter {
             op: "sample_surface",
             name: "mesh",
             value: format!("total area {total}"),
             reason: "the surface must have a positive, finite area",
-        });
+        }
+        .into());
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut positions = Vec::with_capacity(n_points);
@@ -75,7 +77,7 @@ pub fn sample_surface(mesh: &TriangleMesh, n_points: usize, seed: u64) -> Result
         positions.push(Point3::from(p.cast::<f32>()));
         normals.push(Vector3::from(n.cast::<f32>()));
     }
-    PointCloud::new(positions).with_normals(normals)
+    Ok(PointCloud::new(positions).with_normals(normals)?)
 }
 
 #[cfg(test)]
