@@ -11,12 +11,12 @@ use msreg_bench::datasets::Dataset;
 use msreg_bench::eval::plots::{Comparison, Method};
 use msreg_bench::eval::{EvalConfig, Shard, merge, run};
 use msreg_bench::metrics::{information_error, registration_errors};
-use msreg_bench::plot::Chart;
 use msreg_bench::report::PairResult;
 use msreg_bench::report::markdown::row_cells;
 use msreg_geometry::synthetic::demo_pair;
 use msreg_geometry::transform::{isometry_from_matrix, matrix_rows};
 use msreg_io::write_ply;
+use msreg_viz::plot::Chart;
 use nalgebra::{Isometry3, Matrix4, Matrix6};
 
 /// Writes fragments 0, 1 (demo pair 1) and 2, 4 (demo pair 2) and their gt files; returns the

@@ -41,9 +41,9 @@ pub enum Error {
         /// What is wrong.
         message: String,
     },
-    /// A picture cannot be drawn (empty clouds, empty layout).
-    #[error("render: {0}")]
-    Render(String),
+    /// A chart or a picture cannot be drawn or saved (`msreg-viz`).
+    #[error(transparent)]
+    Viz(#[from] msreg_viz::Error),
     /// A geometric value is invalid (e.g. descriptors that do not match their cloud).
     #[error(transparent)]
     Geometry(#[from] msreg_geometry::Error),

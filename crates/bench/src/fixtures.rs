@@ -1,10 +1,10 @@
 //! The synthetic fixtures committed under `fixtures/`, defined once so that the generator
 //! (`cargo xtask fixtures`) and the golden tests agree.
 
-use crate::render::{RegistrationView, RenderConfig, render_registration};
 use image::RgbImage;
 use msreg_geometry::synthetic::{ScanPair, demo_pair};
 use msreg_geometry::voxel::{VoxelMode, voxelize};
+use msreg_viz::render::{RegistrationView, RenderConfig, render_registration};
 use nalgebra::{Isometry3, Vector3};
 
 /// Seed of `fixtures/synthetic-pair`.
@@ -48,5 +48,5 @@ pub fn synthetic_render() -> crate::Result<RgbImage> {
         point_radius_px: 0,
         text_scale: 1,
     };
-    render_registration(&view, &config)
+    Ok(render_registration(&view, &config)?)
 }

@@ -9,25 +9,20 @@
 //! - [`report`]: per-pair results, their per-scene aggregation and the Markdown table;
 //! - [`perturb`]: seeded perturbations of pairs (rotation, density, noise, overlap) with the
 //!   ground truth kept exact, for robustness sweeps;
-//! - [`plot`]: charts of results (FMR against τ2, success per scene, inlier-ratio
-//!   histograms) as SVG and PNG;
-//! - [`render`]: pictures of registrations;
 //! - [`splits`]: the fixed train / validation / test split of a data folder, and the check
 //!   that a pair is not made of scans a model trained on.
 //!
-//! The 3DMatch `gt.log` format is read by `msreg_io::gt_log`, since training-pair
-//! sources need it too. The pipeline that produces the results (`cargo xtask eval`) lives in
+//! Charts of results and pictures of registrations (`eval`'s comparison charts and sweeps,
+//! the fixture picture) are drawn by `msreg-viz`. The 3DMatch `gt.log` format is read by
+//! `msreg_io::gt_log`, since training-pair sources need it too. The pipeline that produces the results (`cargo xtask eval`) lives in
 //! the composition root, `xtask`.
 
 pub mod datasets;
 pub mod error;
 pub mod eval;
 pub mod fixtures;
-mod glyphs;
 pub mod metrics;
 pub mod perturb;
-pub mod plot;
-pub mod render;
 pub mod report;
 pub mod splits;
 

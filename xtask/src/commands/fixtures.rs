@@ -17,7 +17,7 @@ pub(crate) fn run() -> anyhow::Result<ExitCode> {
     let png = super::project_root().join("fixtures/render/synthetic-pair.png");
     let parent = png.parent().unwrap_or(&dir);
     std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
-    msreg_bench::render::save_png(&msreg_bench::fixtures::synthetic_render()?, &png)?;
+    msreg_viz::render::save_png(&msreg_bench::fixtures::synthetic_render()?, &png)?;
     println!("wrote {}", png.display());
     Ok(ExitCode::SUCCESS)
 }

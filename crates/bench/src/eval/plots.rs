@@ -9,8 +9,11 @@
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
+use msreg_viz::plot::{
+    BarChart, BarSeries, Chart, Curve, LineChart, histogram_curve, round_axis_max,
+};
+
 use crate::error::ResultExt as _;
-use crate::plot::{BarChart, BarSeries, Chart, Curve, LineChart, histogram_curve, round_axis_max};
 use crate::report::{PairResult, Summary, SummaryConfig, summarize};
 
 use super::results::read_latest_run;

@@ -11,10 +11,11 @@
 
 use std::path::{Path, PathBuf};
 
+use msreg_viz::plot::{Chart, Curve, LineChart, round_axis_max};
+use serde::{Deserialize, Serialize};
+
 use crate::error::ResultExt as _;
 use crate::perturb::Perturbation;
-use crate::plot::{Chart, Curve, LineChart, round_axis_max};
-use serde::{Deserialize, Serialize};
 
 use super::EvalConfig;
 

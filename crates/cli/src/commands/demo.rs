@@ -12,12 +12,12 @@ use msreg::{
     AnyEstimator, DescribeAt, EstimatorKind, Outcome, PipelineConfig, classical, evaluate,
     learned_with,
 };
-use msreg_bench::render::{RegistrationView, RenderConfig, render_registration, save_png};
 use msreg_geometry::PointCloud;
 use msreg_geometry::synthetic::demo_pair;
 use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
 use msreg_io::{read_cloud, read_transform, write_ply};
 use msreg_model::MsSvConvExtractor;
+use msreg_viz::render::{RegistrationView, RenderConfig, render_registration, save_png};
 use nalgebra::Isometry3;
 
 /// 3DMatch's success thresholds (rotation, translation), which the demo must meet.

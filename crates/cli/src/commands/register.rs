@@ -9,11 +9,11 @@ use clap::{Args, ValueEnum};
 use msreg::{
     DescriptorChoice, DescriptorKind, EstimatorKind, NormalsTowards, Registration, evaluate,
 };
-use msreg_bench::render::{RegistrationView, RenderConfig, render_registration, save_png};
 use msreg_geometry::ports::DescriptorExtractor as _;
 use msreg_geometry::transform::matrix_rows;
 use msreg_io::{read_cloud, read_transform, write_ply};
 use msreg_robust::{MaxCliqueMode, RotationTimGraph, ScaleMode, TeaserConfig};
+use msreg_viz::render::{RegistrationView, RenderConfig, render_registration, save_png};
 use serde_json::json;
 
 /// Arguments of `register`.

@@ -6,11 +6,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use msreg_bench::render::{RenderConfig, render_coloured_panels, save_png};
 use msreg_io::read_cloud;
 use msreg_udge::presets::UdgeConfig;
 use msreg_udge::preview::preview_pairs;
 use msreg_udge::sources::{ScanOptions, SensorPosition, UnlabelledScans};
+use msreg_viz::render::{RenderConfig, render_coloured_panels, save_png};
 
 use super::PresetArg;
 

@@ -2,7 +2,7 @@
 //! panels that share one camera, with the errors written in the image.
 //!
 //! ```
-//! use msreg_bench::render::{RegistrationView, RenderConfig, render_registration};
+//! use msreg_viz::render::{RegistrationView, RenderConfig, render_registration};
 //! use msreg_geometry::PointCloud;
 //! use nalgebra::{Isometry3, Point3};
 //!
@@ -18,7 +18,7 @@
 //! };
 //! let image = render_registration(&view, &RenderConfig::standard())?;
 //! assert_eq!(image.width(), 2 * RenderConfig::standard().panel_width_px);
-//! # Ok::<(), msreg_bench::Error>(())
+//! # Ok::<(), msreg_viz::Error>(())
 //! ```
 
 mod camera;

@@ -4,7 +4,7 @@
 //! (success rate per scene, one bar per method).
 //!
 //! ```
-//! use msreg_bench::plot::{Chart, Curve, LineChart};
+//! use msreg_viz::plot::{Chart, Curve, LineChart};
 //!
 //! let chart = Chart::Lines(LineChart {
 //!     title: "FMR against τ2".into(),
@@ -16,7 +16,7 @@
 //! assert!(chart.to_svg()?.contains("<polyline"));
 //! let png = chart.to_image()?;
 //! assert_eq!(png.width(), 2 * 720);
-//! # Ok::<(), msreg_bench::Error>(())
+//! # Ok::<(), msreg_viz::Error>(())
 //! ```
 
 mod layout;
