@@ -178,6 +178,17 @@ fn train_on<S: PairSource>(
     let validation = (n_train..source.len())
         .map(|i| source.pair(i, u64::MAX - i as u64))
         .collect::<Result<Vec<_>, _>>()?;
+    let mut trainer = trainer(args)?;
+    record_provenance(&mut trainer, args, data, pairs)?;
+    let (stop, out_of_time) = stop_flags(args)?;
+    let summary =
+        run_with_progress(&mut trainer, &Training(source, n_train), &validation, args, &stop)?;
+    finish(&mut trainer, &summary, args, out_of_time.load(Ordering::Relaxed))
+}
+
+/// The trainer the flags ask for: resumed from `--checkpoint`, fine-tuned from `--init`, or
+/// from scratch from `--config`.
+fn trainer(args: &TrainArgs) -> anyhow::Result<Trainer> {
     let from_scratch = args.init.is_none() && !args.resume;
     let base = if from_scratch {
         TrainConfig::from_scratch(args.steps, args.seed)
@@ -194,7 +205,7 @@ fn train_on<S: PairSource>(
     if let Some(lr) = args.lr {
         config.sgd.lr = lr;
     }
-    let mut trainer = match (&args.config, &args.init, args.resume) {
+    Ok(match (&args.config, &args.init, args.resume) {
         (_, _, true) => {
             let path = args.checkpoint.as_deref().ok_or_else(|| {
                 anyhow::anyhow!("--resume needs --checkpoint FILE (the run to continue)")
@@ -209,7 +220,17 @@ fn train_on<S: PairSource>(
         }
         (Some(path), None, false) => Trainer::new(&ModelConfig::from_toml_file(path)?, config)?,
         (None, None, false) => anyhow::bail!("give --config FILE, --init MODEL or --resume"),
-    };
+    })
+}
+
+/// Adds this command, the revision, the training data and the pair generation to the
+/// model's provenance; refuses a resume whose pairs differ from the run's.
+fn record_provenance(
+    trainer: &mut Trainer,
+    args: &TrainArgs,
+    data: Vec<String>,
+    pairs: &str,
+) -> anyhow::Result<()> {
     let provenance = trainer.provenance_mut();
     // A resumed run keeps the command that started it: the history reproduces the model.
     let command = std::env::args().collect::<Vec<_>>().join(" ");
@@ -237,7 +258,12 @@ fn train_on<S: PairSource>(
              --resume needs the --preset / --pairs-config the run started with"
         );
     }
+    Ok(())
+}
 
+/// The flag the trainer checks between steps, set by Ctrl-C or when `--minutes` runs out,
+/// and the flag that says it was the budget.
+fn stop_flags(args: &TrainArgs) -> anyhow::Result<(Arc<AtomicBool>, Arc<AtomicBool>)> {
     let stop = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&stop);
     ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))?;
@@ -248,13 +274,24 @@ fn train_on<S: PairSource>(
             "--minutes must be a positive number, got {minutes}"
         );
         let (stop, out_of_time) = (Arc::clone(&stop), Arc::clone(&out_of_time));
-        // The trainer checks `stop` between steps; the budget is one more reason to set it.
         std::thread::spawn(move || {
             std::thread::sleep(std::time::Duration::from_secs_f64(minutes * 60.0));
             out_of_time.store(true, Ordering::Relaxed);
             stop.store(true, Ordering::Relaxed);
         });
     }
+    Ok((stop, out_of_time))
+}
+
+/// Runs the trainer with a progress bar (a log line every 25 steps without a terminal) and
+/// the validation lines.
+fn run_with_progress<S: PairSource>(
+    trainer: &mut Trainer,
+    training: &Training<'_, S>,
+    validation: &[TrainingPair],
+    args: &TrainArgs,
+    stop: &AtomicBool,
+) -> anyhow::Result<msreg_model::trainer::TrainSummary> {
     let bar = indicatif::ProgressBar::new(args.steps);
     bar.set_position(trainer.step());
     if let Ok(style) = indicatif::ProgressStyle::with_template(
@@ -262,39 +299,47 @@ fn train_on<S: PairSource>(
     ) {
         bar.set_style(style);
     }
-    let summary = trainer.run(
-        &Training(source, n_train),
-        &validation,
-        args.checkpoint.as_deref(),
-        &stop,
-        &mut |event| match event {
-            TrainEvent::Step(s) => {
-                let message = format!(
-                    "loss {:.4} (pos {:.4} neg {:.4})  lr {:.2e}  {:.2} pairs/s",
-                    s.loss, s.loss_positive, s.loss_negative, s.lr, s.pairs_per_s
-                );
-                bar.set_position(s.step);
-                // Without a terminal the bar is hidden; a log line every 25 steps replaces it.
-                if bar.is_hidden() && (s.step % 25 == 0 || s.step == args.steps) {
-                    eprintln!("step {}/{}: {message}", s.step, args.steps);
+    let summary =
+        trainer.run(training, validation, args.checkpoint.as_deref(), stop, &mut |event| {
+            match event {
+                TrainEvent::Step(s) => {
+                    let message = format!(
+                        "loss {:.4} (pos {:.4} neg {:.4})  lr {:.2e}  {:.2} pairs/s",
+                        s.loss, s.loss_positive, s.loss_negative, s.lr, s.pairs_per_s
+                    );
+                    bar.set_position(s.step);
+                    if bar.is_hidden() && (s.step % 25 == 0 || s.step == args.steps) {
+                        eprintln!("step {}/{}: {message}", s.step, args.steps);
+                    }
+                    bar.set_message(message);
                 }
-                bar.set_message(message);
+                TrainEvent::Validation { step, report } => {
+                    let line = format!(
+                        "step {step}: validation FMR {:.3}, mean inlier ratio {:.3} ({} pairs)",
+                        report.feature_match_recall,
+                        report.mean_inlier_ratio,
+                        report.inlier_ratios.len()
+                    );
+                    if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) }
+                }
+                TrainEvent::Checkpoint { step, path } => {
+                    tracing::debug!(step, path = %path.display(), "checkpoint");
+                }
             }
-            TrainEvent::Validation { step, report } => {
-                let line = format!(
-                    "step {step}: validation FMR {:.3}, mean inlier ratio {:.3} ({} pairs)",
-                    report.feature_match_recall,
-                    report.mean_inlier_ratio,
-                    report.inlier_ratios.len()
-                );
-                if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) }
-            }
-            TrainEvent::Checkpoint { step, path } => {
-                tracing::debug!(step, path = %path.display(), "checkpoint");
-            }
-        },
-    )?;
+        })?;
     bar.finish();
+    Ok(summary)
+}
+
+/// Records the run's totals, rewrites the checkpoint with them and writes the model, unless
+/// Ctrl-C stopped the run (exit 1, the checkpoint kept); a spent `--minutes` budget writes
+/// the model as if `--steps` had been reached.
+fn finish(
+    trainer: &mut Trainer,
+    summary: &msreg_model::trainer::TrainSummary,
+    args: &TrainArgs,
+    out_of_time: bool,
+) -> anyhow::Result<ExitCode> {
     let provenance = trainer.provenance_mut();
     if let Some(v) = &summary.last_validation {
         provenance.metrics.insert("val_feature_match_recall".into(), v.feature_match_recall);
@@ -310,7 +355,7 @@ fn train_on<S: PairSource>(
     if let Some(path) = &args.checkpoint {
         trainer.save_checkpoint(path)?;
     }
-    let budget_spent = summary.interrupted && out_of_time.load(Ordering::Relaxed);
+    let budget_spent = summary.interrupted && out_of_time;
     if budget_spent {
         eprintln!(
             "time budget of {} minutes spent at step {}",

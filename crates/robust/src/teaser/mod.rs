@@ -43,7 +43,7 @@ use std::time::{Duration, Instant};
 
 use msreg_geometry::MatchedPoints;
 use msreg_geometry::ports::{Estimate, RobustEstimator, StageInliers};
-use nalgebra::{Isometry3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 pub use self::config::{MaxCliqueMode, RotationTimGraph, ScaleMode, TeaserConfig};
 use self::graph::ConsistencyGraph;
@@ -126,55 +126,97 @@ impl Teaser {
     /// invariants; too few or degenerate correspondences give an invalid estimate); the
     /// `Result` is for a stage that fails.
     pub fn run(&self, matches: &MatchedPoints) -> Result<TeaserOutcome> {
-        let started = Instant::now();
-        let config = &self.config;
-        let (src, dst) = (matches.src(), matches.tgt());
-        let n = matches.len();
-        let mut timings = StageTimings::default();
-        let mut outcome = Partial::new(started);
-        if n < MIN_CORRESPONDENCES {
+        let mut outcome = Partial::new(Instant::now());
+        if matches.len() < MIN_CORRESPONDENCES {
             return Ok(outcome.invalid("fewer than 3 correspondences"));
         }
-        let tolerance_m = 2.0 * config.inlier_range_m();
+        let (src, dst) = (matches.src(), matches.tgt());
+        let Some(scale) = self.scale_stage(src, dst, &mut outcome) else {
+            return Ok(outcome.invalid("no positive scale: source points coincide"));
+        };
+        let clique = self.clique_stage(src, dst, scale, &mut outcome);
+        if clique.len() <= 1 {
+            return Ok(outcome.invalid("max clique of size ≤ 1"));
+        }
+        let sigma = self.rotation_stage(src, dst, scale, &clique, &mut outcome);
+        if !self.translation_stage(src, dst, scale, &clique, &mut outcome) {
+            return Ok(outcome.invalid("no translation measurement"));
+        }
+        // `<=` also catches NaN singular values: `partial_cmp` is not `Greater` then.
+        if sigma[1].partial_cmp(&(RANK_TOLERANCE * sigma[0])) != Some(std::cmp::Ordering::Greater) {
+            return Ok(outcome.invalid(
+                "rotation undetermined: the rotation inliers are collinear or coincident",
+            ));
+        }
+        if outcome.translation_inliers.len() < MIN_CORRESPONDENCES {
+            return Ok(outcome.invalid("fewer than 3 translation inliers"));
+        }
+        Ok(outcome.finish(None))
+    }
 
+    /// Stage 0: the scale, 1 when known, else TLS over the length ratios (`None` when no
+    /// positive scale exists: the source points coincide).
+    fn scale_stage(
+        &self,
+        src: &[Point3<f64>],
+        dst: &[Point3<f64>],
+        outcome: &mut Partial,
+    ) -> Option<f64> {
         let stage = Instant::now();
-        let scale = match config.scale {
+        let scale = match self.config.scale {
             ScaleMode::Known => 1.0,
-            ScaleMode::Estimate => match scale::estimate_scale(src, dst, tolerance_m) {
-                Some(estimate) if estimate.scale.is_finite() && estimate.scale > 0.0 => {
-                    estimate.scale
-                }
-                _ => {
-                    return Ok(outcome.invalid("no positive scale: source points coincide"));
-                }
-            },
+            ScaleMode::Estimate => {
+                let tolerance_m = 2.0 * self.config.inlier_range_m();
+                let estimate = scale::estimate_scale(src, dst, tolerance_m)?;
+                (estimate.scale.is_finite() && estimate.scale > 0.0).then_some(estimate.scale)?
+            }
         };
         outcome.scale = scale;
-        timings.scale = stage.elapsed();
+        outcome.timings.scale = stage.elapsed();
+        Some(scale)
+    }
 
+    /// Stages 1–2: the pairwise-consistency graph and its maximum clique (ascending indices).
+    fn clique_stage(
+        &self,
+        src: &[Point3<f64>],
+        dst: &[Point3<f64>],
+        scale: f64,
+        outcome: &mut Partial,
+    ) -> Vec<u32> {
+        let config = &self.config;
         let stage = Instant::now();
-        let graph = ConsistencyGraph::build(src, dst, scale, tolerance_m);
+        let graph = ConsistencyGraph::build(src, dst, scale, 2.0 * config.inlier_range_m());
         outcome.graph_edges = graph.edge_count();
-        timings.graph = stage.elapsed();
+        outcome.timings.graph = stage.elapsed();
 
         let stage = Instant::now();
         let time_limit = Duration::try_from_secs_f64(config.max_clique_time_limit_s).ok();
         let found = max_clique::max_clique(&graph, config.max_clique, time_limit);
         drop(graph);
-        timings.max_clique = stage.elapsed();
-        outcome.timings = timings;
+        outcome.timings.max_clique = stage.elapsed();
         outcome.clique_proven_maximum = found.proven_maximum;
         outcome.clique_timed_out = found.timed_out;
-        let clique = found.clique;
-        outcome.clique.clone_from(&clique);
-        if clique.len() <= 1 {
-            return Ok(outcome.invalid("max clique of size ≤ 1"));
-        }
+        outcome.clique.clone_from(&found.clique);
+        found.clique
+    }
 
+    /// Stage 3: GNC-TLS rotation from the clique's translation-invariant measurements; the
+    /// singular values of the inliers' cross-covariance, whose ratio says whether they fix a
+    /// rotation at all.
+    fn rotation_stage(
+        &self,
+        src: &[Point3<f64>],
+        dst: &[Point3<f64>],
+        scale: f64,
+        clique: &[u32],
+        outcome: &mut Partial,
+    ) -> Vector3<f64> {
+        let config = &self.config;
         let stage = Instant::now();
         let pairs = match config.rotation_tim_graph {
-            RotationTimGraph::Chain => invariants::chain_pairs(&clique),
-            RotationTimGraph::Complete => invariants::complete_pairs(&clique),
+            RotationTimGraph::Chain => invariants::chain_pairs(clique),
+            RotationTimGraph::Complete => invariants::complete_pairs(clique),
         };
         let src_tims = invariants::tims(src, &pairs);
         let dst_tims: Vec<Vector3<f64>> =
@@ -200,18 +242,31 @@ impl Teaser {
         rotation_inliers.sort_unstable();
         rotation_inliers.dedup();
         outcome.rotation_inliers = rotation_inliers;
-        let r = rotation.rotation;
-        outcome.rotation = r;
+        outcome.rotation = rotation.rotation;
         outcome.timings.rotation = stage.elapsed();
+        rotation.inlier_singular_values
+    }
 
+    /// Stage 4: adaptive-voting TLS translation over the clique's residuals under the
+    /// rotation; `false` when there is no measurement.
+    fn translation_stage(
+        &self,
+        src: &[Point3<f64>],
+        dst: &[Point3<f64>],
+        scale: f64,
+        clique: &[u32],
+        outcome: &mut Partial,
+    ) -> bool {
         let stage = Instant::now();
+        let r = outcome.rotation;
         let residuals: Vec<Vector3<f64>> = clique
             .iter()
             .map(|&k| dst[k as usize].coords - scale * (r * src[k as usize].coords))
             .collect();
-        let Some(translation) = translation::tls_translation(&residuals, config.inlier_range_m())
+        let Some(translation) =
+            translation::tls_translation(&residuals, self.config.inlier_range_m())
         else {
-            return Ok(outcome.invalid("no translation measurement"));
+            return false;
         };
         outcome.translation = translation.translation;
         outcome.translation_inliers = clique
@@ -220,18 +275,7 @@ impl Teaser {
             .filter_map(|(&k, &inlier)| inlier.then_some(k))
             .collect();
         outcome.timings.translation = stage.elapsed();
-
-        let sigma = rotation.inlier_singular_values;
-        // `<=` also catches NaN singular values: `partial_cmp` is not `Greater` then.
-        if sigma[1].partial_cmp(&(RANK_TOLERANCE * sigma[0])) != Some(std::cmp::Ordering::Greater) {
-            return Ok(outcome.invalid(
-                "rotation undetermined: the rotation inliers are collinear or coincident",
-            ));
-        }
-        if outcome.translation_inliers.len() < MIN_CORRESPONDENCES {
-            return Ok(outcome.invalid("fewer than 3 translation inliers"));
-        }
-        Ok(outcome.finish(None))
+        true
     }
 }
 
