@@ -89,6 +89,23 @@ pub trait RobustEstimator {
     /// Degenerate input (fewer matches than the minimal sample) is an error; failing to find a
     /// consistent transform is not: it returns an [`Estimate`] with `valid == false`.
     fn estimate(&self, matches: &MatchedPoints) -> Result<Estimate, Self::Error>;
+
+    /// Up to `max` candidate estimates, best first by the estimator's own score, for a
+    /// caller that verifies them on the dense clouds (low overlap, where the best-scoring
+    /// consensus on the matches is often wrong and a lesser one right). At least one when
+    /// `Ok` and `max ≥ 1`; the first is [`RobustEstimator::estimate`]'s. The default
+    /// offers only that one.
+    ///
+    /// # Errors
+    /// As [`RobustEstimator::estimate`].
+    fn hypotheses(
+        &self,
+        matches: &MatchedPoints,
+        max: usize,
+    ) -> Result<Vec<Estimate>, Self::Error> {
+        let _ = max;
+        Ok(vec![self.estimate(matches)?])
+    }
 }
 
 /// What a [`Refiner`] found.

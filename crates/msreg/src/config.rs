@@ -96,6 +96,11 @@ pub struct PipelineConfig {
     pub knn: Option<usize>,
     /// Whether to run ICP after RANSAC.
     pub refine: bool,
+    /// Verify this many of the estimator's hypotheses on the dense clouds: each is refined
+    /// by ICP and the one with the highest fitness wins (`None`: the estimator's best, as it
+    /// ranks them). Needs `refine`; only estimators that rank several hypotheses (SC²-PCR)
+    /// offer more than one.
+    pub verify_hypotheses: Option<usize>,
     /// ICP correspondence distance, in base voxels.
     pub icp_distance_voxels: f32,
     /// Seed of every random choice (matcher subsets, RANSAC samples).
@@ -120,6 +125,7 @@ impl PipelineConfig {
             match_voxel_factor: Some(2.0),
             knn: None,
             refine: true,
+            verify_hypotheses: None,
             icp_distance_voxels: 2.0,
             seed,
         }

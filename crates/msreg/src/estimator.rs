@@ -144,6 +144,19 @@ impl RobustEstimator for AnyEstimator {
             Self::Sc2(e) => e.estimate(matches),
         }
     }
+
+    fn hypotheses(
+        &self,
+        matches: &MatchedPoints,
+        max: usize,
+    ) -> Result<Vec<Estimate>, Self::Error> {
+        match self {
+            Self::Ransac(e) => e.hypotheses(matches, max),
+            Self::Teaser(e) => e.hypotheses(matches, max),
+            Self::Fgr(e) => e.hypotheses(matches, max),
+            Self::Sc2(e) => e.hypotheses(matches, max),
+        }
+    }
 }
 
 #[cfg(test)]

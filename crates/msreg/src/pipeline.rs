@@ -404,6 +404,56 @@ where
         Ok((estimate, valid))
     }
 
+    /// Stages 4 and 5 with verification ([`PipelineConfig::verify_hypotheses`] = `k`): the
+    /// estimator's best `k` hypotheses, each refined on the base-grid clouds, and the one
+    /// whose refinement has the highest fitness (the first on a tie); with `None`, stage 4
+    /// then stage 5. Returns the chosen estimate, whether it counts as found, and its
+    /// refinement.
+    ///
+    /// # Errors
+    /// The estimator's or refiner's, as [`Error::Stage`]; [`Error::Config`] when
+    /// verification is asked for without a refiner.
+    pub fn estimate_and_refine(
+        &self,
+        matches: &MatchedPoints,
+        src: &Prepared,
+        tgt: &Prepared,
+        config: &PipelineConfig,
+    ) -> Result<(Estimate, bool, Option<Refinement>)> {
+        let Some(k) = config.verify_hypotheses else {
+            let (estimate, valid) = self.estimate(matches, config)?;
+            let refinement =
+                if valid { self.refine(src, tgt, &estimate.t_tgt_from_src)? } else { None };
+            return Ok((estimate, valid, refinement));
+        };
+        if self.refiner.is_none() {
+            return Err(Error::Config(
+                "verifying hypotheses needs the refiner (refine = true)".into(),
+            ));
+        }
+        let hypotheses =
+            self.estimator.hypotheses(matches, k).map_err(|e| Error::stage("estimate", e))?;
+        let mut best: Option<(Estimate, Refinement)> = None;
+        let mut fallback = None;
+        for h in hypotheses {
+            if !(h.valid && h.inliers.len() >= config.min_inliers) {
+                fallback.get_or_insert(h);
+                continue;
+            }
+            let Some(r) = self.refine(src, tgt, &h.t_tgt_from_src)? else { continue };
+            if best.as_ref().is_none_or(|(_, b)| r.fitness > b.fitness) {
+                best = Some((h, r));
+            }
+        }
+        Ok(match best {
+            Some((estimate, refinement)) => (estimate, true, Some(refinement)),
+            None => match fallback {
+                Some(estimate) => (estimate, false, None),
+                None => (self.estimate(matches, config)?.0, false, None),
+            },
+        })
+    }
+
     /// Stage 5: refines `t_tgt_from_src` on the base-grid clouds, when the pipeline has a
     /// refiner (`None` otherwise).
     ///
@@ -463,14 +513,22 @@ where
         tracing::info!(correspondences = matches.len(), "matched");
 
         let clock = Instant::now();
-        let (estimate, valid) = self.estimate(&matches, config)?;
-        timings.estimate = clock.elapsed().as_secs_f64();
+        let (estimate, valid, refinement) = if config.verify_hypotheses.is_some() {
+            // Estimation and refinement interleave: their time is reported as estimation.
+            self.estimate_and_refine(&matches, &src_p, &tgt_p, config)?
+        } else {
+            let (estimate, valid) = self.estimate(&matches, config)?;
+            timings.estimate = clock.elapsed().as_secs_f64();
+            let clock = Instant::now();
+            let refinement =
+                if valid { self.refine(&src_p, &tgt_p, &estimate.t_tgt_from_src)? } else { None };
+            timings.refine = clock.elapsed().as_secs_f64();
+            (estimate, valid, refinement)
+        };
+        if config.verify_hypotheses.is_some() {
+            timings.estimate = clock.elapsed().as_secs_f64();
+        }
         tracing::info!(inliers = estimate.inliers.len(), valid, "estimated");
-
-        let clock = Instant::now();
-        let refinement =
-            if valid { self.refine(&src_p, &tgt_p, &estimate.t_tgt_from_src)? } else { None };
-        timings.refine = clock.elapsed().as_secs_f64();
         let t_tgt_from_src =
             refinement.as_ref().map_or(estimate.t_tgt_from_src, |r| r.t_tgt_from_src);
         Ok(Outcome { t_tgt_from_src, valid, matches, estimate, refinement, timings })

@@ -30,6 +30,7 @@ pub struct RegistrationBuilder {
     min_inliers: Option<usize>,
     max_match_points: Option<usize>,
     knn: Option<usize>,
+    verify_hypotheses: Option<usize>,
     teaser: Option<TeaserEdit>,
 }
 
@@ -45,6 +46,7 @@ impl std::fmt::Debug for RegistrationBuilder {
             .field("min_inliers", &self.min_inliers)
             .field("max_match_points", &self.max_match_points)
             .field("knn", &self.knn)
+            .field("verify_hypotheses", &self.verify_hypotheses)
             .field("teaser", &self.teaser.as_ref().map(|_| "edited"))
             .finish()
     }
@@ -107,6 +109,13 @@ impl RegistrationBuilder {
         self
     }
 
+    /// Verifies the estimator's best `k` hypotheses on the dense clouds, the highest ICP
+    /// fitness winning ([`PipelineConfig::verify_hypotheses`]; needs refinement on).
+    pub fn verify_hypotheses(mut self, k: usize) -> Self {
+        self.verify_hypotheses = Some(k);
+        self
+    }
+
     /// Edits TEASER's settings (used with [`EstimatorKind::Teaser`]): `edit` receives the
     /// defaults at the pair's voxel ([`crate::estimator::teaser_config`]) and returns the
     /// settings to run with.
@@ -129,6 +138,9 @@ impl RegistrationBuilder {
         }
         if self.knn == Some(0) {
             return Err(crate::Error::Config("knn must be at least 1".into()));
+        }
+        if self.verify_hypotheses == Some(0) {
+            return Err(crate::Error::Config("verify at least 1 hypothesis".into()));
         }
         // The descriptor is loaded at a placeholder voxel and rescaled per pair.
         let probe = PipelineConfig::for_base_voxel(self.voxel_m.unwrap_or(0.025), self.seed);
@@ -223,6 +235,7 @@ impl Registration {
         }
         config.max_match_points = s.max_match_points;
         config.knn = s.knn;
+        config.verify_hypotheses = s.verify_hypotheses;
         if matches!(self.descriptor, AnyDescriptor::MsSvConv(..)) {
             config.describe_at = DescribeAt::BaseGrid;
         }

@@ -288,6 +288,62 @@ impl Sc2 {
     }
 }
 
+impl Sc2 {
+    /// Every seed's hypothesis that could be fitted, best first: most inliers, then the best
+    /// truncated score, then the better seed (deterministic).
+    fn ranked(&self, matches: &MatchedPoints) -> Result<Vec<Hypothesis>> {
+        const OP: &str = "Sc2::estimate";
+        crate::error::check_matches(OP, matches, MIN_CORRESPONDENCES)?;
+        let (src, tgt) = (matches.src(), matches.tgt());
+        let graph = Compatibility::build(src, tgt, self.config.compatibility_m);
+        let seeds = self.seeds(src, &graph);
+        let mut hypotheses: Vec<Hypothesis> = seeds
+            .par_iter()
+            .map(|&s| self.hypothesis(s, src, tgt, &graph))
+            .collect::<Vec<_>>()
+            .into_iter()
+            .flatten()
+            .collect();
+        // Stable: among equals the better-ranked seed stays first.
+        hypotheses.sort_by(|a, b| {
+            b.inliers.len().cmp(&a.inliers.len()).then(b.score.total_cmp(&a.score))
+        });
+        tracing::debug!(seeds = seeds.len(), found = hypotheses.len(), "sc2 finished");
+        Ok(hypotheses)
+    }
+
+    /// Whether two hypotheses are one motion: within 1° and the inlier distance of each other.
+    fn same_motion(&self, a: &Isometry3<f64>, b: &Isometry3<f64>) -> bool {
+        let d = a.inverse() * b;
+        d.rotation.angle().to_degrees() < 1.0
+            && d.translation.vector.norm() < self.config.inlier_distance_m
+    }
+}
+
+impl Hypothesis {
+    fn into_estimate(self) -> Estimate {
+        Estimate {
+            t_tgt_from_src: self.t,
+            valid: true,
+            stages: vec![
+                StageInliers { stage: "consensus", inliers: self.consensus },
+                StageInliers { stage: "sc2", inliers: self.inliers.clone() },
+            ],
+            inliers: self.inliers,
+        }
+    }
+}
+
+/// No hypothesis: the identity, invalid.
+fn invalid_estimate() -> Estimate {
+    Estimate {
+        t_tgt_from_src: Isometry3::identity(),
+        valid: false,
+        stages: vec![StageInliers { stage: "sc2", inliers: Vec::new() }],
+        inliers: Vec::new(),
+    }
+}
+
 /// The second-order compatibility matrix of the correspondences in `set`, among themselves:
 /// `M_ab = C_ab · Σ_c∈set C_ac C_cb`.
 fn local_second_order(set: &[usize], graph: &Compatibility) -> DMatrix<f64> {
@@ -320,37 +376,29 @@ impl RobustEstimator for Sc2 {
     }
 
     fn estimate(&self, matches: &MatchedPoints) -> Result<Estimate> {
-        const OP: &str = "Sc2::estimate";
-        crate::error::check_matches(OP, matches, MIN_CORRESPONDENCES)?;
-        let (src, tgt) = (matches.src(), matches.tgt());
-        let graph = Compatibility::build(src, tgt, self.config.compatibility_m);
-        let seeds = self.seeds(src, &graph);
-        let hypotheses: Vec<Option<Hypothesis>> =
-            seeds.par_iter().map(|&s| self.hypothesis(s, src, tgt, &graph)).collect();
-        // Most inliers, then the best truncated score; the first seed on a tie.
-        let best = hypotheses.into_iter().flatten().reduce(|best, h| {
-            let better = h.inliers.len() > best.inliers.len()
-                || (h.inliers.len() == best.inliers.len() && h.score > best.score);
-            if better { h } else { best }
-        });
-        tracing::debug!(seeds = seeds.len(), found = best.is_some(), "sc2 finished");
-        Ok(match best {
-            Some(h) => Estimate {
-                t_tgt_from_src: h.t,
-                valid: true,
-                stages: vec![
-                    StageInliers { stage: "consensus", inliers: h.consensus },
-                    StageInliers { stage: "sc2", inliers: h.inliers.clone() },
-                ],
-                inliers: h.inliers,
-            },
-            None => Estimate {
-                t_tgt_from_src: Isometry3::identity(),
-                valid: false,
-                stages: vec![StageInliers { stage: "sc2", inliers: Vec::new() }],
-                inliers: Vec::new(),
-            },
-        })
+        Ok(self
+            .ranked(matches)?
+            .into_iter()
+            .next()
+            .map_or_else(invalid_estimate, Hypothesis::into_estimate))
+    }
+
+    /// Every seed's hypothesis, best first, near-duplicates of a better one dropped.
+    fn hypotheses(&self, matches: &MatchedPoints, max: usize) -> Result<Vec<Estimate>> {
+        let ranked = self.ranked(matches)?;
+        if ranked.is_empty() {
+            return Ok(vec![invalid_estimate()]);
+        }
+        let mut kept: Vec<Hypothesis> = Vec::new();
+        for h in ranked {
+            if kept.len() >= max.max(1) {
+                break;
+            }
+            if !kept.iter().any(|k| self.same_motion(&k.t, &h.t)) {
+                kept.push(h);
+            }
+        }
+        Ok(kept.into_iter().map(Hypothesis::into_estimate).collect())
     }
 }
 
@@ -411,6 +459,32 @@ mod tests {
         assert_eq!(est.stages[0].inliers, vec![0, 1, 2, 3, 4, 5], "the seed's consensus");
         assert!(rotation_error_deg(&est.t_tgt_from_src, &truth) < 1e-9);
         assert!(translation_error_m(&est.t_tgt_from_src, &truth) < 1e-9);
+    }
+
+    #[test]
+    fn ranked_hypotheses_start_with_the_estimate_and_are_distinct_motions() {
+        let problem = crate::testkit::synthetic_matches(
+            &crate::testkit::SyntheticMatchesConfig::cube(300, 0.9, 4),
+        )
+        .unwrap();
+        let sc2 = Sc2::new(Sc2Config {
+            compatibility_m: 0.05,
+            inlier_distance_m: 0.05,
+            ..Sc2Config::paper_3dmatch()
+        })
+        .unwrap();
+        let best = sc2.estimate(&problem.matches).unwrap();
+        let all = sc2.hypotheses(&problem.matches, 8).unwrap();
+        assert!(!all.is_empty() && all.len() <= 8);
+        assert_eq!(all[0], best);
+        for (i, a) in all.iter().enumerate() {
+            assert!(a.valid);
+            for b in &all[i + 1..] {
+                assert!(!sc2.same_motion(&a.t_tgt_from_src, &b.t_tgt_from_src));
+                assert!(b.inliers.len() <= a.inliers.len(), "ranked by inliers");
+            }
+        }
+        assert_eq!(sc2.hypotheses(&problem.matches, 1).unwrap(), vec![best]);
     }
 
     #[test]

@@ -79,6 +79,9 @@ pub struct EvalConfig {
     /// Give the estimator the `k` nearest descriptors of every point both ways, the 5000 most
     /// confident (issue #22) instead of the mutual matches; FMR keeps the mutual test.
     pub knn: Option<usize>,
+    /// Verify this many of the estimator's hypotheses on the dense clouds, the best ICP
+    /// fitness winning ([`msreg::PipelineConfig::verify_hypotheses`]; needs `refine`).
+    pub verify: Option<usize>,
     /// TEASER's noise bound, metres; `None`: 0.1 m scaled by `base voxel / 0.025`.
     pub noise_bound_m: Option<f64>,
     /// Seed of every random choice.
@@ -124,6 +127,7 @@ impl EvalConfig {
             normals_towards: NormalsTowards::Consistent,
             refine: false,
             knn: None,
+            verify: None,
             noise_bound_m: None,
             seed: 0,
             perturbations: Vec::new(),
@@ -141,7 +145,7 @@ impl EvalConfig {
         format!(
             "dataset={} descriptor={} model={:?} model_modified={:?} estimator={} voxel={:?} \
              points={} tau1={} rot<{} trans<{} normals={:?} refine={} noise_bound={:?} seed={} \
-             perturb={} knn={:?}",
+             perturb={} knn={:?}{}",
             self.dataset.name(),
             self.descriptor.name(),
             self.descriptor.model(),
@@ -160,7 +164,9 @@ impl EvalConfig {
             self.noise_bound_m,
             self.seed,
             self.perturbation_label(),
-            self.knn
+            self.knn,
+            // Absent when unset, so that earlier runs' results still resume.
+            self.verify.map(|k| format!(" verify={k}")).unwrap_or_default()
         )
     }
 
@@ -532,6 +538,7 @@ fn pipeline_config(config: &EvalConfig, base_voxel_m: f32) -> PipelineConfig {
     p.refine = config.refine;
     p.max_match_points = Some(config.num_points);
     p.knn = config.knn;
+    p.verify_hypotheses = config.verify;
     // The paper's protocol: the estimator sees the FMR matches of `num_points` random points
     // of the described cloud, not one point per FPFH voxel as `register` matches.
     p.match_voxel_factor = None;
@@ -683,20 +690,36 @@ pub fn evaluate_pair(
 
     let clock = Instant::now();
     let (mut t_est, mut valid, mut n_inliers) = (Isometry3::identity(), false, 0);
-    match pipeline.estimate(&matches, &p) {
+    let mut verified = None;
+    let estimated = if p.verify_hypotheses.is_some() {
+        pipeline
+            .estimate_and_refine(&matches, &src.fragment.prepared, &tgt.fragment.prepared, &p)
+            .map(|(e, found, r)| {
+                verified = Some(r);
+                (e, found)
+            })
+    } else {
+        pipeline.estimate(&matches, &p)
+    };
+    match estimated {
         Ok((e, found)) => {
             valid = found;
             n_inliers = e.inliers.len();
             t_est = e.t_tgt_from_src;
         }
+        // A refiner that fails while verifying is an error of the pair, not a miss.
+        Err(e @ msreg::Error::Stage { stage: "refine", .. }) => return Err(e.into()),
         Err(e) => tracing::debug!(scene = %pair.scene, pair = %pair.pair_id, "estimator: {e}"),
     }
     let estimate_s = clock.elapsed().as_secs_f64();
 
     let clock = Instant::now();
-    if valid
-        && let Some(r) = pipeline.refine(&src.fragment.prepared, &tgt.fragment.prepared, &t_est)?
-    {
+    let refinement = match verified {
+        Some(r) => r,
+        None if valid => pipeline.refine(&src.fragment.prepared, &tgt.fragment.prepared, &t_est)?,
+        None => None,
+    };
+    if let Some(r) = refinement {
         t_est = r.t_tgt_from_src;
     }
     let refine_s = clock.elapsed().as_secs_f64();

@@ -70,6 +70,11 @@ pub struct EvalArgs {
     /// 5000 most confident) instead of the mutual matches: more inliers at low overlap.
     #[arg(long, value_name = "K")]
     knn: Option<usize>,
+    /// Verify the estimator's best K hypotheses on the dense clouds: each refined by ICP, the
+    /// highest fitness wins (needs --refine; SC²-PCR offers its seeds' hypotheses, the
+    /// others one).
+    #[arg(long, value_name = "K", requires = "refine")]
+    verify: Option<usize>,
     /// TEASER noise bound, metres (default: 0.1 scaled by voxel / 0.025).
     #[arg(long)]
     noise_bound: Option<f64>,
@@ -201,6 +206,7 @@ fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
     }
     c.refine = args.refine;
     c.knn = args.knn;
+    c.verify = args.verify;
     c.noise_bound_m = args.noise_bound;
     c.seed = args.seed;
     c.perturbations = args

@@ -70,6 +70,10 @@ pub struct RegisterArgs {
     /// Match at most this many random points per cloud.
     #[arg(long)]
     max_points: Option<usize>,
+    /// Verify the estimator's best K hypotheses on the dense clouds: each refined by ICP, the
+    /// highest fitness wins (SC²-PCR offers its seeds' hypotheses, the others one).
+    #[arg(long, value_name = "K")]
+    verify: Option<usize>,
     /// Print exactly one JSON object on stdout (and no log).
     #[arg(long)]
     pub(crate) json: bool,
@@ -258,6 +262,9 @@ pub(crate) fn builder(args: &RegisterArgs) -> msreg::RegistrationBuilder {
     }
     if let Some(n) = args.max_points {
         builder = builder.max_match_points(n);
+    }
+    if let Some(k) = args.verify {
+        builder = builder.verify_hypotheses(k);
     }
     builder
 }
