@@ -42,6 +42,9 @@
 
 pub mod batch_norm;
 mod batch_norm_cpu;
+// The benchmark harness (`cargo xtask bench sparse-conv`, the timing test) is not part of the
+// convolution's API: a user of the layers does not build it.
+#[cfg(feature = "bench")]
 pub mod bench;
 pub mod conv;
 mod conv_cpu;
