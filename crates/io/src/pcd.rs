@@ -145,17 +145,65 @@ pub(crate) fn parse(bytes: &[u8], name: &str) -> Result<RawPoints> {
 }
 
 fn parse_header(bytes: &[u8], name: &str) -> Result<Header> {
+    let lines = read_header_lines(bytes, name)?;
+    let header_err = |msg: String| parse_error(name, format!("header: {msg}"));
+    let (fields, point_bytes, values_per_point) = lay_out_fields(&lines, &header_err)?;
+    let from_grid = lines.width.zip(lines.height).and_then(|(w, h)| w.checked_mul(h));
+    let points = match (lines.points, from_grid) {
+        (Some(p), Some(g)) if p != g => {
+            return Err(header_err(format!("POINTS {p} differs from WIDTH × HEIGHT = {g}")));
+        }
+        (Some(p), _) | (None, Some(p)) => p,
+        (None, None) => return Err(header_err("no POINTS and no WIDTH/HEIGHT".to_owned())),
+    };
+    Ok(Header {
+        fields,
+        points,
+        point_bytes,
+        values_per_point,
+        data: lines.data,
+        body_offset: lines.body_offset,
+        body_line: lines.data_line + 1,
+    })
+}
+
+/// The header's lines as written, up to and including `DATA`.
+struct HeaderLines {
+    names: Vec<String>,
+    sizes: Vec<usize>,
+    types: Vec<String>,
+    counts: Option<Vec<usize>>,
+    width: Option<u64>,
+    height: Option<u64>,
+    points: Option<u64>,
+    data: Data,
+    /// The byte after the `DATA` line.
+    body_offset: usize,
+    /// The 1-based line number of `DATA`.
+    data_line: usize,
+}
+
+/// Reads header lines until `DATA` (at most [`MAX_HEADER_BYTES`]), each keyword's values
+/// parsed but not yet checked against each other.
+fn read_header_lines(bytes: &[u8], name: &str) -> Result<HeaderLines> {
     if bytes.is_empty() {
         return Err(parse_error(name, "empty file"));
     }
-    let mut names: Vec<String> = Vec::new();
-    let mut sizes: Vec<usize> = Vec::new();
-    let mut types: Vec<String> = Vec::new();
-    let mut counts: Option<Vec<usize>> = None;
-    let (mut width, mut height, mut points) = (None, None, None);
+    let mut h = HeaderLines {
+        names: Vec::new(),
+        sizes: Vec::new(),
+        types: Vec::new(),
+        counts: None,
+        width: None,
+        height: None,
+        points: None,
+        data: Data::Ascii,
+        body_offset: 0,
+        data_line: 0,
+    };
     let mut pos = 0;
     let mut line_no = 0;
-    let data = loop {
+    loop {
         let rest = bytes.get(pos..).unwrap_or_default();
         let Some(len) = rest.iter().position(|&b| b == b'\n') else {
             return Err(parse_error(
@@ -206,15 +254,15 @@ fn parse_header(bytes: &[u8], name: &str) -> Result<Header> {
         };
         match keyword {
             b"VERSION" | b"VIEWPOINT" => {}
-            b"FIELDS" | b"COLUMNS" => names = values.clone(),
-            b"SIZE" => sizes = numbers("SIZE")?,
-            b"TYPE" => types = values.clone(),
-            b"COUNT" => counts = Some(numbers("COUNT")?),
-            b"WIDTH" => width = Some(one("WIDTH")?),
-            b"HEIGHT" => height = Some(one("HEIGHT")?),
-            b"POINTS" => points = Some(one("POINTS")?),
+            b"FIELDS" | b"COLUMNS" => h.names = values.clone(),
+            b"SIZE" => h.sizes = numbers("SIZE")?,
+            b"TYPE" => h.types = values.clone(),
+            b"COUNT" => h.counts = Some(numbers("COUNT")?),
+            b"WIDTH" => h.width = Some(one("WIDTH")?),
+            b"HEIGHT" => h.height = Some(one("HEIGHT")?),
+            b"POINTS" => h.points = Some(one("POINTS")?),
             b"DATA" => {
-                break match values.first().map(String::as_str) {
+                h.data = match values.first().map(String::as_str) {
                     Some("ascii") => Data::Ascii,
                     Some("binary") => Data::Binary,
                     Some("binary_compressed") => Data::BinaryCompressed,
@@ -225,6 +273,9 @@ fn parse_header(bytes: &[u8], name: &str) -> Result<Header> {
                         ));
                     }
                 };
+                h.body_offset = pos;
+                h.data_line = line_no;
+                return Ok(h);
             }
             other => {
                 return Err(err(if line_no == 1 {
@@ -234,24 +285,31 @@ fn parse_header(bytes: &[u8], name: &str) -> Result<Header> {
                 }));
             }
         }
-    };
-    let header_err = |msg: String| parse_error(name, format!("header: {msg}"));
-    let n = names.len();
+    }
+}
+
+/// The fields with their byte offsets and value columns, the point's size in bytes and its
+/// number of values: `FIELDS`, `SIZE`, `TYPE` and `COUNT` (default 1 each) must agree.
+fn lay_out_fields(
+    h: &HeaderLines,
+    header_err: &dyn Fn(String) -> crate::Error,
+) -> Result<(Vec<Field>, usize, usize)> {
+    let n = h.names.len();
     if n == 0 {
         return Err(header_err("no FIELDS".to_owned()));
     }
-    let counts = counts.unwrap_or_else(|| vec![1; n]);
-    if sizes.len() != n || types.len() != n || counts.len() != n {
+    let counts = h.counts.clone().unwrap_or_else(|| vec![1; n]);
+    if h.sizes.len() != n || h.types.len() != n || counts.len() != n {
         return Err(header_err(format!(
             "FIELDS has {n} entries but SIZE has {}, TYPE {} and COUNT {}",
-            sizes.len(),
-            types.len(),
+            h.sizes.len(),
+            h.types.len(),
             counts.len()
         )));
     }
     let mut fields = Vec::with_capacity(n);
     let (mut offset, mut column) = (0usize, 0usize);
-    for (((name_i, &size), ty), &count) in names.iter().zip(&sizes).zip(&types).zip(&counts) {
+    for (((name_i, &size), ty), &count) in h.names.iter().zip(&h.sizes).zip(&h.types).zip(&counts) {
         let ty = Ty::from_letter(ty, size).ok_or_else(|| {
             header_err(format!("field `{name_i}`: TYPE {ty} with SIZE {size} is not a PCD type"))
         })?;
@@ -264,23 +322,7 @@ fn parse_header(bytes: &[u8], name: &str) -> Result<Header> {
             .checked_add(count)
             .ok_or_else(|| header_err("the value count overflows".to_owned()))?;
     }
-    let from_grid = width.zip(height).and_then(|(w, h)| w.checked_mul(h));
-    let points = match (points, from_grid) {
-        (Some(p), Some(g)) if p != g => {
-            return Err(header_err(format!("POINTS {p} differs from WIDTH × HEIGHT = {g}")));
-        }
-        (Some(p), _) | (None, Some(p)) => p,
-        (None, None) => return Err(header_err("no POINTS and no WIDTH/HEIGHT".to_owned())),
-    };
-    Ok(Header {
-        fields,
-        points,
-        point_bytes: offset,
-        values_per_point: column,
-        data,
-        body_offset: pos,
-        body_line: line_no + 1,
-    })
+    Ok((fields, offset, column))
 }
 
 fn plan(header: &Header, name: &str) -> Result<Plan> {

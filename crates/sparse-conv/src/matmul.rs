@@ -140,6 +140,7 @@ pub(crate) fn matmul<T: Scalar>(
 ///
 /// # Panics
 /// If a slice is shorter than its matrix.
+#[cfg(feature = "bench")]
 pub(crate) fn dense_matmul_f32(
     m: usize,
     n: usize,

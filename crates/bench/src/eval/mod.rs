@@ -688,18 +688,84 @@ pub fn evaluate_pair(
     )?;
     let match_s = clock.elapsed().as_secs_f64();
 
+    let found = estimate_and_refine(&pipeline, &matches, (&src, &tgt), &p, pair)?;
+    let t_est = found.t_tgt_from_src;
+
+    let errors = registration_errors(&t_est, &pair.t_tgt_from_src, &config.thresholds);
+    let sample = sre_sample(&src_pts, config.num_points, config.seed);
+    let sre = scaled_registration_error(&sample, &t_est, &pair.t_tgt_from_src)?;
+    let rr_error = match (&pair.information, pair.consecutive) {
+        (Some(info), false) => Some(information_error(&t_est, &pair.t_tgt_from_src, info)?),
+        _ => None,
+    };
+    let times = StageTimes {
+        load_s: src.load_s + tgt.load_s,
+        preprocess_s: src.preprocess_s + tgt.preprocess_s,
+        describe_s: src.describe_s + tgt.describe_s,
+        fmr_s,
+        match_s,
+        estimate_s: found.estimate_s,
+        refine_s: found.refine_s,
+        total_s: start.elapsed().as_secs_f64(),
+    };
+    Ok(PairResult {
+        scene: pair.scene.clone(),
+        pair_id: pair.pair_id.clone(),
+        src: pair.src.id.clone(),
+        tgt: pair.tgt.id.clone(),
+        consecutive: pair.consecutive,
+        voxel_m: p.base_voxel_m,
+        n_src: src_c.len(),
+        n_tgt: tgt_c.len(),
+        fmr_matches: stats.matches,
+        fmr_inliers: stats.inliers,
+        inlier_ratio: stats.inlier_ratio,
+        n_correspondences: matches.len(),
+        n_inliers: found.n_inliers,
+        valid: found.valid,
+        t_tgt_from_src: matrix_rows(&t_est),
+        rre_deg: errors.rre_deg,
+        rte_m: errors.rte_m,
+        success: errors.success,
+        sre,
+        rr_error,
+        times,
+        cached_descriptors: src.cached && tgt.cached,
+        seen_in_training: false,
+    })
+}
+
+/// What the estimator and the refiner found on one pair, and their times.
+struct Found {
+    t_tgt_from_src: Isometry3<f64>,
+    valid: bool,
+    n_inliers: usize,
+    estimate_s: f64,
+    refine_s: f64,
+}
+
+/// Estimation and refinement of one pair (verified when the configuration asks): an
+/// estimator that fails, or gets too few matches, is a missed registration (`valid` false,
+/// the identity), not an error; a failing refiner is.
+fn estimate_and_refine(
+    pipeline: &ConfigurablePipeline,
+    matches: &msreg_geometry::MatchedPoints,
+    (src, tgt): (&Described, &Described),
+    p: &PipelineConfig,
+    pair: &EvalPair,
+) -> crate::Result<Found> {
     let clock = Instant::now();
     let (mut t_est, mut valid, mut n_inliers) = (Isometry3::identity(), false, 0);
     let mut verified = None;
     let estimated = if p.verify_hypotheses.is_some() {
         pipeline
-            .estimate_and_refine(&matches, &src.fragment.prepared, &tgt.fragment.prepared, &p)
+            .estimate_and_refine(matches, &src.fragment.prepared, &tgt.fragment.prepared, p)
             .map(|(e, found, r)| {
                 verified = Some(r);
                 (e, found)
             })
     } else {
-        pipeline.estimate(&matches, &p)
+        pipeline.estimate(matches, p)
     };
     match estimated {
         Ok((e, found)) => {
@@ -724,48 +790,7 @@ pub fn evaluate_pair(
     }
     let refine_s = clock.elapsed().as_secs_f64();
 
-    let errors = registration_errors(&t_est, &pair.t_tgt_from_src, &config.thresholds);
-    let sample = sre_sample(&src_pts, config.num_points, config.seed);
-    let sre = scaled_registration_error(&sample, &t_est, &pair.t_tgt_from_src)?;
-    let rr_error = match (&pair.information, pair.consecutive) {
-        (Some(info), false) => Some(information_error(&t_est, &pair.t_tgt_from_src, info)?),
-        _ => None,
-    };
-    let times = StageTimes {
-        load_s: src.load_s + tgt.load_s,
-        preprocess_s: src.preprocess_s + tgt.preprocess_s,
-        describe_s: src.describe_s + tgt.describe_s,
-        fmr_s,
-        match_s,
-        estimate_s,
-        refine_s,
-        total_s: start.elapsed().as_secs_f64(),
-    };
-    Ok(PairResult {
-        scene: pair.scene.clone(),
-        pair_id: pair.pair_id.clone(),
-        src: pair.src.id.clone(),
-        tgt: pair.tgt.id.clone(),
-        consecutive: pair.consecutive,
-        voxel_m: p.base_voxel_m,
-        n_src: src_c.len(),
-        n_tgt: tgt_c.len(),
-        fmr_matches: stats.matches,
-        fmr_inliers: stats.inliers,
-        inlier_ratio: stats.inlier_ratio,
-        n_correspondences: matches.len(),
-        n_inliers,
-        valid,
-        t_tgt_from_src: matrix_rows(&t_est),
-        rre_deg: errors.rre_deg,
-        rte_m: errors.rte_m,
-        success: errors.success,
-        sre,
-        rr_error,
-        times,
-        cached_descriptors: src.cached && tgt.cached,
-        seen_in_training: false,
-    })
+    Ok(Found { t_tgt_from_src: t_est, valid, n_inliers, estimate_s, refine_s })
 }
 
 /// The SRE's sample: `n` random source points (all when there are fewer), from its own seeded
