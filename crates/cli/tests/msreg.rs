@@ -93,3 +93,19 @@ fn help_lists_every_user_command() {
     }
     assert!(!help.contains("fixtures"), "repository tasks stay in cargo xtask: {help}");
 }
+
+#[test]
+fn every_command_takes_the_same_estimator_names() {
+    // One enum (msreg::EstimatorKind) behind every --estimator: an unknown name is refused
+    // with the same list by register, eval and demo.
+    for command in [
+        &["register", "a.ply", "b.ply", "--estimator", "bogus"][..],
+        &["eval", "--dataset", "pairs", "--root", ".", "--estimator", "bogus"],
+        &["demo", "--estimator", "bogus"],
+    ] {
+        let o = msreg(&std::env::temp_dir(), command, &[]);
+        assert_eq!(o.status.code(), Some(2), "{command:?}");
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(stderr.contains("ransac, teaser, fgr, sc2"), "{command:?}: {stderr}");
+    }
+}

@@ -9,7 +9,7 @@ use std::process::ExitCode;
 use anyhow::Context as _;
 use clap::Args;
 use msreg::{
-    AnyEstimator, DescribeAt, EstimatorKind, Outcome, PipelineConfig, classical, evaluate,
+    AnyEstimator, DescribeAt, EstimatorKind, Outcome, PipelineConfig, classical_with, evaluate,
     learned_with,
 };
 use msreg_geometry::PointCloud;
@@ -35,11 +35,15 @@ pub struct DemoArgs {
     /// The learned descriptor's model (default: the shipped indoor model).
     #[arg(long)]
     model: Option<PathBuf>,
+    /// The robust estimator of both methods (default: TEASER for the learned descriptor,
+    /// RANSAC for FPFH), with its defaults at each pair's voxel.
+    #[arg(long, value_enum)]
+    estimator: Option<EstimatorKind>,
 }
 
 /// One registration method of the demo.
 enum Method<'a> {
-    /// FPFH + RANSAC + ICP at the pair's base voxel.
+    /// FPFH + RANSAC (or `--estimator`) + ICP at the pair's base voxel.
     Fpfh,
     /// The learned descriptor + TEASER (0.1 m noise bound at 2.5 cm, scaled), on the model's
     /// grids, + ICP.
@@ -69,7 +73,7 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     let mut tally = Tally::default();
     let mut register_each = |name: &str, clouds, t_gt: &Isometry3<f64>| -> anyhow::Result<()> {
         for method in &methods {
-            let ok = register_and_report(name, clouds, t_gt, method, args.seed, &out_dir)?;
+            let ok = register_and_report(name, clouds, t_gt, method, args, &out_dir)?;
             tally.add(method, ok);
         }
         Ok(())
@@ -129,27 +133,30 @@ fn register_and_report(
     (src, tgt): (&PointCloud, &PointCloud),
     t_gt: &Isometry3<f64>,
     method: &Method<'_>,
-    seed: u64,
+    args: &DemoArgs,
     out_dir: &Path,
 ) -> anyhow::Result<bool> {
     let (outcome, config, label, file_stem) = match method {
         Method::Fpfh => {
-            let config = PipelineConfig::for_base_voxel(0.025, seed);
-            let outcome = classical(&config)?.run(src, tgt, &config)?;
-            (outcome, config, "fpfh + ransac + icp", name.to_owned())
+            let config = PipelineConfig::for_base_voxel(0.025, args.seed);
+            let kind = args.estimator.unwrap_or(EstimatorKind::Ransac);
+            let pipeline = classical_with(&config, AnyEstimator::new(kind, &config)?)?;
+            let outcome = pipeline.run(src, tgt, &config)?;
+            (outcome, config, format!("fpfh + {kind} + icp"), name.to_owned())
         }
         Method::Learned(extractor, model) => {
             let finest_m = extractor.model().config().grid_sizes_m[0];
-            let mut config = PipelineConfig::for_base_voxel(finest_m as f32, seed);
+            let mut config = PipelineConfig::for_base_voxel(finest_m as f32, args.seed);
             config.describe_at = DescribeAt::BaseGrid;
-            let teaser = AnyEstimator::new(EstimatorKind::Teaser, &config)?;
+            let kind = args.estimator.unwrap_or(EstimatorKind::Teaser);
+            let estimator = AnyEstimator::new(kind, &config)?;
             let pipeline =
-                learned_with(&config, (*extractor).clone(), model.to_path_buf(), teaser)?;
+                learned_with(&config, (*extractor).clone(), model.to_path_buf(), estimator)?;
             let outcome = pipeline.run(src, tgt, &config)?;
-            (outcome, config, "msvconv + teaser + icp", format!("{name}-msvconv"))
+            (outcome, config, format!("msvconv + {kind} + icp"), format!("{name}-msvconv"))
         }
     };
-    report(name, label, &file_stem, (src, tgt), t_gt, &outcome, &config, out_dir)
+    report(name, &label, &file_stem, (src, tgt), t_gt, &outcome, &config, out_dir)
 }
 
 #[allow(clippy::too_many_arguments, reason = "a private reporting helper")]

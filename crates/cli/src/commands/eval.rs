@@ -235,7 +235,8 @@ fn data_prefix(c: &EvalConfig) -> String {
 fn method_label(c: &EvalConfig) -> String {
     let icp = if c.refine { "-icp" } else { "" };
     let knn = c.knn.map(|k| format!("-knn{k}")).unwrap_or_default();
-    format!("{}{knn}-{}{icp}", c.descriptor.label(), c.estimator.name())
+    let verify = c.verify.map(|k| format!("-verify{k}")).unwrap_or_default();
+    format!("{}{knn}-{}{verify}{icp}", c.descriptor.label(), c.estimator.name())
 }
 
 /// A progress bar on stderr, unless `--quiet`.
