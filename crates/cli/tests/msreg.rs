@@ -109,3 +109,10 @@ fn every_command_takes_the_same_estimator_names() {
         assert!(stderr.contains("ransac, teaser, fgr, sc2"), "{command:?}: {stderr}");
     }
 }
+
+#[test]
+fn an_error_names_its_cause_once() {
+    let o = msreg(&std::env::temp_dir(), &["register", "missing-src.ply", "b.ply"], &[]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(stderr.matches("No such file or directory").count(), 1, "{stderr}");
+}
