@@ -116,3 +116,23 @@ fn an_error_names_its_cause_once() {
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(stderr.matches("No such file or directory").count(), 1, "{stderr}");
 }
+
+#[test]
+fn register_knn_gives_the_estimator_more_matches_than_the_mutual_test() {
+    let dir = scratch("knn");
+    write_pair(&dir);
+    let correspondences = |extra: &[&str]| {
+        let mut args = vec!["register", "src.ply", "tgt.ply", "--voxel", "0.025", "--json"];
+        args.extend_from_slice(extra);
+        let o = msreg(&dir, &args, &[]);
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        (o.status.code(), v["n_correspondences"].as_u64().unwrap_or(0))
+    };
+    let (code, mutual) = correspondences(&[]);
+    assert_eq!(code, Some(0));
+    let (_, knn) = correspondences(&["--knn", "3"]);
+    assert!(knn > mutual, "knn {knn} vs mutual {mutual}");
+    let o = msreg(&dir, &["register", "src.ply", "tgt.ply", "--knn", "0"], &[]);
+    assert_eq!(o.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

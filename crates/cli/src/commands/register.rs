@@ -70,6 +70,11 @@ pub struct RegisterArgs {
     /// Match at most this many random points per cloud.
     #[arg(long)]
     max_points: Option<usize>,
+    /// Give the estimator the K nearest descriptors of every point in both directions (the
+    /// 5000 most confident by a soft ratio test) instead of the mutual matches: more inliers
+    /// at low overlap.
+    #[arg(long, value_name = "K")]
+    knn: Option<usize>,
     /// Verify the estimator's best K hypotheses on the dense clouds: each refined by ICP, the
     /// highest fitness wins (SC²-PCR offers its seeds' hypotheses, the others one).
     #[arg(long, value_name = "K")]
@@ -262,6 +267,9 @@ pub(crate) fn builder(args: &RegisterArgs) -> msreg::RegistrationBuilder {
     }
     if let Some(n) = args.max_points {
         builder = builder.max_match_points(n);
+    }
+    if let Some(k) = args.knn {
+        builder = builder.knn(k);
     }
     if let Some(k) = args.verify {
         builder = builder.verify_hypotheses(k);
