@@ -3,13 +3,13 @@
 //!
 //! A [`Perturbation`] is what a user asks for (`so3`, `thin:0.3`, `bands:3`, `overlap:0.2`);
 //! [`perturb_pair`] turns it, for one pair and one seed, into concrete changes of the pair's
-//! [`Fragment`]s:
+//! [`Fragment`](crate::datasets::Fragment)s:
 //!
-//! - rigid motions go into [`Fragment::t_applied`] and the pair's `t_tgt_from_src` is
+//! - rigid motions go into [`Fragment::t_applied`](crate::datasets::Fragment::t_applied) and the pair's `t_tgt_from_src` is
 //!   composed with their inverse, so the ground truth stays exact (up to the f32 of the
 //!   points);
 //! - point-level changes (thinning, density bands, fall-off, noise, overlap crops) become
-//!   [`PointEdit`]s, stored in [`Fragment::edits`] and applied by
+//!   [`PointEdit`]s, stored in [`Fragment::edits`](crate::datasets::Fragment::edits) and applied by
 //!   [`crate::datasets::load_fragment`] to the points as read, in the file's frame, before
 //!   `t_applied`. They do not move any surface, so the ground truth is unchanged by them.
 //!

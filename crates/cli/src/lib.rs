@@ -10,6 +10,10 @@
 //! missed its accuracy bar, or an eval pair failed), 2 on bad input or usage, with the
 //! reason on stderr ([`exit_code`]).
 #![allow(clippy::print_stdout, clippy::print_stderr, reason = "a CLI reports on stdout and stderr")]
+#![allow(
+    rustdoc::invalid_html_tags,
+    reason = "the flags' doc comments are their --help text, where `<dataset>` is a placeholder"
+)]
 
 mod commands;
 

@@ -175,7 +175,7 @@ pub fn sweep_dir(out: &Path, prefix: &str, sweep: &Sweep) -> PathBuf {
 /// `dir/<method>.json`.
 ///
 /// # Errors
-/// Those of [`run`]; a level with no evaluated pair is an error.
+/// Those of [`super::run`]; a level with no evaluated pair is an error.
 pub fn run_sweep(
     base: &EvalConfig,
     sweep: &Sweep,
