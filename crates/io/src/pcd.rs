@@ -235,57 +235,73 @@ fn read_header_lines(bytes: &[u8], name: &str) -> Result<HeaderLines> {
         if values.len() > MAX_HEADER_ENTRIES {
             return Err(err(format!("more than {MAX_HEADER_ENTRIES} entries")));
         }
-        let numbers = |what: &str| -> Result<Vec<usize>> {
-            values
-                .iter()
-                .map(|v| {
-                    v.parse::<usize>()
-                        .map_err(|_| err(format!("{what} `{}` is not a count", show(v.as_bytes()))))
-                })
-                .collect()
-        };
-        let one = |what: &str| -> Result<u64> {
-            match values.as_slice() {
-                [v] => v
-                    .parse::<u64>()
-                    .map_err(|_| err(format!("{what} `{}` is not a count", show(v.as_bytes())))),
-                _ => Err(err(format!("{what} needs exactly one value"))),
-            }
-        };
-        match keyword {
-            b"VERSION" | b"VIEWPOINT" => {}
-            b"FIELDS" | b"COLUMNS" => h.names = values.clone(),
-            b"SIZE" => h.sizes = numbers("SIZE")?,
-            b"TYPE" => h.types = values.clone(),
-            b"COUNT" => h.counts = Some(numbers("COUNT")?),
-            b"WIDTH" => h.width = Some(one("WIDTH")?),
-            b"HEIGHT" => h.height = Some(one("HEIGHT")?),
-            b"POINTS" => h.points = Some(one("POINTS")?),
-            b"DATA" => {
-                h.data = match values.first().map(String::as_str) {
-                    Some("ascii") => Data::Ascii,
-                    Some("binary") => Data::Binary,
-                    Some("binary_compressed") => Data::BinaryCompressed,
-                    other => {
-                        return Err(unsupported(
-                            name,
-                            format!("line {line_no}: DATA `{}`", other.unwrap_or_default()),
-                        ));
-                    }
-                };
-                h.body_offset = pos;
-                h.data_line = line_no;
-                return Ok(h);
-            }
-            other => {
-                return Err(err(if line_no == 1 {
-                    format!("not a PCD file: it starts with `{}`", show(line))
-                } else {
-                    format!("unknown header keyword `{}`", show(other))
-                }));
-            }
+        if header_line(&mut h, keyword, &values, line, line_no, name)? {
+            h.body_offset = pos;
+            h.data_line = line_no;
+            return Ok(h);
         }
     }
+}
+
+/// Records one header line's `keyword` and `values` in `h`; `true` at `DATA`, the last.
+fn header_line(
+    h: &mut HeaderLines,
+    keyword: &[u8],
+    values: &[String],
+    line: &[u8],
+    line_no: usize,
+    name: &str,
+) -> Result<bool> {
+    let err = |msg: String| parse_error(name, format!("line {line_no}: {msg}"));
+    let numbers = |what: &str| -> Result<Vec<usize>> {
+        values
+            .iter()
+            .map(|v| {
+                v.parse::<usize>()
+                    .map_err(|_| err(format!("{what} `{}` is not a count", show(v.as_bytes()))))
+            })
+            .collect()
+    };
+    let one = |what: &str| -> Result<u64> {
+        match values {
+            [v] => v
+                .parse::<u64>()
+                .map_err(|_| err(format!("{what} `{}` is not a count", show(v.as_bytes())))),
+            _ => Err(err(format!("{what} needs exactly one value"))),
+        }
+    };
+    match keyword {
+        b"VERSION" | b"VIEWPOINT" => {}
+        b"FIELDS" | b"COLUMNS" => h.names = values.to_vec(),
+        b"SIZE" => h.sizes = numbers("SIZE")?,
+        b"TYPE" => h.types = values.to_vec(),
+        b"COUNT" => h.counts = Some(numbers("COUNT")?),
+        b"WIDTH" => h.width = Some(one("WIDTH")?),
+        b"HEIGHT" => h.height = Some(one("HEIGHT")?),
+        b"POINTS" => h.points = Some(one("POINTS")?),
+        b"DATA" => {
+            h.data = match values.first().map(String::as_str) {
+                Some("ascii") => Data::Ascii,
+                Some("binary") => Data::Binary,
+                Some("binary_compressed") => Data::BinaryCompressed,
+                other => {
+                    return Err(unsupported(
+                        name,
+                        format!("line {line_no}: DATA `{}`", other.unwrap_or_default()),
+                    ));
+                }
+            };
+            return Ok(true);
+        }
+        other => {
+            return Err(err(if line_no == 1 {
+                format!("not a PCD file: it starts with `{}`", show(line))
+            } else {
+                format!("unknown header keyword `{}`", show(other))
+            }));
+        }
+    }
+    Ok(false)
 }
 
 /// The fields with their byte offsets and value columns, the point's size in bytes and its
