@@ -24,6 +24,7 @@ pub mod fixtures;
 pub mod metrics;
 pub mod perturb;
 pub mod report;
+pub mod speed;
 pub mod splits;
 
 pub use error::{Error, Result};

@@ -3,19 +3,16 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
-use std::time::Instant;
 
 use anyhow::Context as _;
 use clap::{Args, Subcommand};
 use msreg::{NormalsTowards, downsample_with_normals};
+use msreg_bench::speed::{ClassicalRun, classical_run};
+use msreg_geometry::PointCloud;
 use msreg_geometry::fpfh::{FpfhConfig, compute_fpfh};
-use msreg_geometry::matcher::{MatcherConfig, MutualMatcher};
-use msreg_geometry::ports::{FeatureMatcher as _, Refiner as _, RobustEstimator as _};
-use msreg_geometry::transform::{matrix_rows, rotation_error_deg, translation_error_m};
-use msreg_geometry::{MatchedPoints, PointCloud};
+use msreg_geometry::transform::matrix_rows;
 use msreg_io::gt_log::read_gt_log;
 use msreg_io::read_cloud;
-use msreg_robust::{Icp, IcpConfig, Ransac, RansacConfig};
 use serde_json::json;
 
 /// Arguments of `bench`.
@@ -101,12 +98,12 @@ fn classical(args: &ClassicalArgs) -> anyhow::Result<ExitCode> {
     let src = read_cloud(&src_path)?;
     let tgt = read_cloud(&tgt_path)?;
     let pool = rayon::ThreadPoolBuilder::new().num_threads(args.threads).build()?;
-    let runs: Vec<Run> = pool.install(|| {
+    let runs: Vec<ClassicalRun> = pool.install(|| {
         (0..args.repeats)
-            .map(|k| run_ours(&src, &tgt, &gt, args.voxel, k as u64))
-            .collect::<anyhow::Result<Vec<Run>>>()
+            .map(|k| classical_run(&src, &tgt, &gt, args.voxel, k as u64))
+            .collect::<Result<Vec<ClassicalRun>, _>>()
     })?;
-    let median = |f: fn(&Run) -> f64| {
+    let median = |f: fn(&ClassicalRun) -> f64| {
         let mut v: Vec<f64> = runs.iter().map(f).collect();
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
@@ -152,75 +149,6 @@ fn classical(args: &ClassicalArgs) -> anyhow::Result<ExitCode> {
     });
     println!("{}", serde_json::to_string_pretty(&report)?);
     Ok(ExitCode::SUCCESS)
-}
-
-struct Run {
-    n_src: usize,
-    n_tgt: usize,
-    preprocess_s: f64,
-    match_s: f64,
-    ransac_s: f64,
-    icp_s: f64,
-    ransac_rre_deg: f64,
-    ransac_rte_m: f64,
-    icp_rre_deg: f64,
-    icp_rte_m: f64,
-}
-
-/// One run with Open3D's recipe: normals from 2 voxels, FPFH from 5, RANSAC inliers within
-/// 1.5 voxels, ICP within 0.4 voxels on the same downsampled clouds.
-fn run_ours(
-    src: &PointCloud,
-    tgt: &PointCloud,
-    gt: &nalgebra::Isometry3<f64>,
-    voxel_m: f32,
-    seed: u64,
-) -> anyhow::Result<Run> {
-    let clock = Instant::now();
-    let fpfh = FpfhConfig::for_voxel(voxel_m);
-    let prepare = |c: &PointCloud| -> anyhow::Result<(PointCloud, msreg_geometry::Descriptors)> {
-        let down = downsample_with_normals(c, voxel_m, 2.0 * voxel_m, NormalsTowards::Origin)?;
-        let d = compute_fpfh(&down, &fpfh)?;
-        Ok((down, d))
-    };
-    let (a, b) = rayon::join(|| prepare(src), || prepare(tgt));
-    let ((src_down, src_f), (tgt_down, tgt_f)) = (a?, b?);
-    let preprocess_s = clock.elapsed().as_secs_f64();
-
-    let clock = Instant::now();
-    let matcher = MutualMatcher::new(MatcherConfig { max_points: None, mutual: true, seed });
-    let correspondences = matcher.match_features(&src_f, &tgt_f)?;
-    let matches = MatchedPoints::from_correspondences(&src_down, &tgt_down, &correspondences)?;
-    let match_s = clock.elapsed().as_secs_f64();
-
-    let clock = Instant::now();
-    let distance_m = 1.5 * f64::from(voxel_m);
-    let ransac = Ransac::new(RansacConfig {
-        edge_length_ratio: Some(0.9),
-        distance_check_m: Some(distance_m),
-        seed,
-        ..RansacConfig::open3d(distance_m)
-    })?;
-    let estimate = ransac.estimate(&matches)?;
-    let ransac_s = clock.elapsed().as_secs_f64();
-
-    let clock = Instant::now();
-    let icp = Icp::new(IcpConfig::point_to_plane(0.4 * f64::from(voxel_m)))?;
-    let refined = icp.refine(&src_down, &tgt_down, &estimate.t_tgt_from_src)?;
-    let icp_s = clock.elapsed().as_secs_f64();
-    tracing::debug!(t = ?matrix_rows(&refined.t_tgt_from_src), "refined");
-    Ok(Run {
-        n_src: src_down.len(),
-        n_tgt: tgt_down.len(),
-        preprocess_s,
-        match_s,
-        ransac_s,
-        icp_s,
-        ransac_rre_deg: rotation_error_deg(&estimate.t_tgt_from_src, gt),
-        ransac_rte_m: translation_error_m(&estimate.t_tgt_from_src, gt),
-        icp_rre_deg: rotation_error_deg(&refined.t_tgt_from_src, gt),
-        icp_rte_m: translation_error_m(&refined.t_tgt_from_src, gt),
-    })
 }
 
 fn run_peer(
