@@ -804,3 +804,26 @@ fn sre_sample(points: &[Point3<f64>], n: usize, seed: u64) -> Vec<Point3<f64>> {
     ids.sort_unstable();
     ids.into_iter().map(|i| points[i]).collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_parse_and_partition_the_positions() {
+        let s = Shard::parse("2/3").unwrap();
+        assert_eq!(s, Shard { index: 2, count: 3 });
+        let owned: Vec<usize> = (0..9).filter(|&i| s.contains(i)).collect();
+        assert_eq!(owned, [2, 5, 8]);
+        // Every position belongs to exactly one shard.
+        for i in 0..20 {
+            let owners = (0..3).filter(|&k| Shard { index: k, count: 3 }.contains(i)).count();
+            assert_eq!(owners, 1, "position {i}");
+        }
+        assert_eq!(Shard::parse(" 0 / 1 ").unwrap(), Shard { index: 0, count: 1 });
+        for bad in ["3/3", "1/0", "1", "a/3", "1/b", "-1/3", ""] {
+            let err = Shard::parse(bad).unwrap_err().to_string();
+            assert!(err.contains("--shard"), "{bad}: {err}");
+        }
+    }
+}
