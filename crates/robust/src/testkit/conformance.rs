@@ -199,11 +199,12 @@ pub fn deterministic<E: RobustEstimator + Sync>(make: impl Fn(u64) -> E, outlier
 /// Every property of the suite as `#[test]` functions, for the estimator `make(seed)`
 /// builds; call it inside a test module of the estimator's crate:
 ///
-/// ```ignore
+/// ```
 /// mod my_estimator {
 ///     use msreg_robust::testkit::conformance::Expect::{Fails, Survives};
+///     use msreg_robust::{Ransac, RansacConfig};
 ///     msreg_robust::conformance_tests! {
-///         make: |seed| MyEstimator::new(seed),
+///         make: |seed| Ransac::new(RansacConfig { seed, ..RansacConfig::open3d(0.05) }).unwrap(),
 ///         // at 50, 80, 90, 95, 99 % outliers (1000 matches, σ = 1 cm)
 ///         survives: [Survives, Survives, Survives, Survives, Fails],
 ///         swapped_outliers: 0.8,       // the outlier ratio of the swapped-input check
@@ -212,8 +213,9 @@ pub fn deterministic<E: RobustEstimator + Sync>(make: impl Fn(u64) -> E, outlier
 /// }
 /// ```
 ///
-/// The crate's dev-dependencies need `msreg-robust` with the `testkit` feature and `rayon`
-/// is not needed (the suite brings its own).
+/// (Here with our RANSAC; `crates/estimator-example/tests/conformance.rs` does it for an
+/// estimator of another crate.) The crate's dev-dependencies need `msreg-robust` with the
+/// `testkit` feature, nothing else (the suite brings its own thread pools).
 #[macro_export]
 macro_rules! conformance_tests {
     (
