@@ -8,7 +8,8 @@
 # Every pod runs `msreg eval ... --shard $JOB_COMPLETION_INDEX/8` and writes its own JSON
 # lines to the shared volume; the merge gives the results, table and charts of an unsharded
 # run, pair for pair. The image needs the `msreg` binary (`cargo install --path crates/cli`)
-# and, for --descriptor msvconv, the models under $MSREG_MODELS.
+# and, for --descriptor msvconv, the models under $MSREG_MODELS (in the image, or a volume
+# mounted at /models in both jobs).
 apiVersion: batch/v1
 kind: Job
 metadata:
@@ -55,6 +56,9 @@ spec:
       containers:
         - name: merge
           image: registry.example/msreg:latest
+          # The same models as the shards: a run's key holds the model file's content.
+          env:
+            - { name: MSREG_MODELS, value: /models }
           command: ["sh", "-c"]
           args:
             - >-

@@ -283,7 +283,7 @@ fn three_shards_merged_equal_the_unsharded_run_pair_for_pair() {
     for index in 0..3 {
         // Each shard on its own "machine": its own cache and results file.
         let mut c = config_in(&format!("shard-{index}"));
-        c.shard = Some(Shard { index, count: 3 });
+        c.shard = Some(Shard::new(index, 3).unwrap());
         let part = run(&c).unwrap();
         // Positions 0 and 3 go to shard 0, 1 to shard 1, 2 to shard 2.
         assert_eq!(part.results.len(), if index == 0 { 2 } else { 1 }, "shard {index}");
@@ -318,6 +318,18 @@ fn three_shards_merged_equal_the_unsharded_run_pair_for_pair() {
     let mut other = config_in("merged");
     other.seed = 99;
     assert!(merge(&other, &files).unwrap_err().to_string().contains("no result of this run"));
+    // The same pair in two files (two partitions mixed) is refused.
+    let twice = merge(&merged_config, &[files[0].clone(), files[0].clone()]).unwrap_err();
+    assert!(twice.to_string().contains("two shard files"), "{twice}");
+    // Merging again replaces this run's lines and keeps another run's.
+    let other_line = r#"{"run":"another run","result":null}"#;
+    let mut text = std::fs::read_to_string(&merged_config.json_path).unwrap();
+    text = format!("{other_line}\n{text}");
+    std::fs::write(&merged_config.json_path, text).unwrap();
+    merge(&merged_config, &files).unwrap();
+    let text = std::fs::read_to_string(&merged_config.json_path).unwrap();
+    assert_eq!(text.lines().count(), 5, "{text}");
+    assert_eq!(text.lines().next(), Some(other_line));
     // A missing shard leaves its pairs failed.
     let partial = merge(&merged_config, &files[..2]).unwrap();
     assert_eq!(partial.failed.len(), 1);

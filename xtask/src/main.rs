@@ -36,7 +36,11 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    msreg_cli::keep_freed_pages();
+    // SAFETY: first thing in `main`: no other thread exists yet.
+    #[allow(unsafe_code, reason = "mimalloc's options are a C API")]
+    unsafe {
+        msreg_cli::keep_freed_pages();
+    }
     let cli = Cli::parse();
     let quiet = matches!(&cli.command, Command::User(c) if c.wants_quiet_log());
     msreg_cli::init_logging(quiet);

@@ -10,12 +10,17 @@
 //! - [`perturb`]: seeded perturbations of pairs (rotation, density, noise, overlap) with the
 //!   ground truth kept exact, for robustness sweeps;
 //! - [`splits`]: the fixed train / validation / test split of a data folder, and the check
-//!   that a pair is not made of scans a model trained on.
+//!   that a pair is not made of scans a model trained on;
+//! - [`eval`]: the evaluation engine (`cargo xtask eval`, `msreg eval`): every pair through
+//!   the `msreg` pipeline's stages, a descriptor cache, resumable JSON-lines results, shards
+//!   and their merge, comparison charts and robustness sweeps;
+//! - [`fixtures`]: the committed synthetic fixtures, made once here for the generator and the
+//!   golden tests;
+//! - [`speed`]: the classical recipe timed stage by stage (`cargo xtask bench classical`).
 //!
 //! Charts of results and pictures of registrations (`eval`'s comparison charts and sweeps,
 //! the fixture picture) are drawn by `msreg-viz`. The 3DMatch `gt.log` format is read by
-//! `msreg_io::gt_log`, since training-pair sources need it too. The pipeline that produces the results (`cargo xtask eval`) lives in
-//! the composition root, `xtask`.
+//! `msreg_io::gt_log`, since training-pair sources need it too.
 
 pub mod datasets;
 pub mod error;

@@ -106,7 +106,8 @@ fn message(e: &anyhow::Error) -> String {
     text
 }
 
-/// Logs to stderr at `RUST_LOG`'s level, else `info` (`warn` when `quiet`).
+/// Logs to stderr at `RUST_LOG`'s level, else `info` (`warn` when `quiet`); does nothing if
+/// the process already has a global subscriber.
 pub fn init_logging(quiet: bool) {
     let default = if quiet { "warn" } else { "info" };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
@@ -115,7 +116,8 @@ pub fn init_logging(quiet: bool) {
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
         .with_target(false)
-        .init();
+        .try_init()
+        .ok();
 }
 
 /// `mi_option_purge_delay` in the mimalloc (v3) that libmimalloc-sys 0.1.49 builds: its
@@ -129,10 +131,14 @@ const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
 /// time, 96 ms vs 156 ms for a 64-channel forward + backward at 54k voxels on 2 threads).
 /// Its default (purge after 10 ms) still gives a training step's gigabytes of activations
 /// back between steps, and zeroing the re-faulted pages was a quarter of a width-0.5 step
-/// (18.2 s → 14.0 s, 1 thread). Call it first thing in `main`, before any other thread.
+/// (18.2 s → 14.0 s, 1 thread).
+///
+/// # Safety
+/// Call it first thing in `main`, before any other thread exists: `mi_option_set` writes
+/// mimalloc's option table without synchronisation.
 #[allow(unsafe_code, reason = "mimalloc's options are a C API")]
-pub fn keep_freed_pages() {
-    // SAFETY: `mi_option_set` only stores an integer in mimalloc's option table; it is not
-    // thread-safe, and the contract above has it run before any other thread exists.
+pub unsafe fn keep_freed_pages() {
+    // SAFETY: `mi_option_set` only stores an integer in mimalloc's option table; the caller
+    // guarantees no other thread runs yet.
     unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, -1) }
 }

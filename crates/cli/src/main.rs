@@ -18,7 +18,11 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
-    msreg_cli::keep_freed_pages();
+    // SAFETY: first thing in `main`: no other thread exists yet.
+    #[allow(unsafe_code, reason = "mimalloc's options are a C API")]
+    unsafe {
+        msreg_cli::keep_freed_pages();
+    }
     let cli = Cli::parse();
     msreg_cli::init_logging(cli.command.wants_quiet_log());
     msreg_cli::exit_code(msreg_cli::run(&cli.command))

@@ -23,8 +23,7 @@ pub enum Error {
     /// The noise bound is not a finite positive length.
     #[error("the noise bound must be a positive length in metres, got {0}")]
     NoiseBound(f64),
-    /// Kabsch could not fit the clique (coincident or collinear points) or the input has a
-    /// non-finite coordinate.
+    /// Kabsch could not fit the clique (coincident or collinear points).
     #[error(transparent)]
     Fit(#[from] msreg_robust::Error),
 }

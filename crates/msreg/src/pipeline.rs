@@ -41,7 +41,8 @@ pub struct StageTimings {
     pub match_: f64,
     /// Robust estimation.
     pub estimate: f64,
-    /// Refinement (0 without it).
+    /// Refinement (0 without it; with hypothesis verification the refinements are part of
+    /// `estimate`, as the two interleave).
     pub refine: f64,
     /// Everything, load included.
     pub total: f64,
@@ -237,7 +238,8 @@ pub fn fpfh(config: &PipelineConfig) -> Fpfh {
     })
 }
 
-/// FPFH + mutual matching + RANSAC (+ point-to-plane ICP) configured from `config`.
+/// FPFH + mutual matching (k-nearest with [`PipelineConfig::knn`]) + RANSAC (+ point-to-plane
+/// ICP) configured from `config`.
 ///
 /// # Errors
 /// If a derived parameter is invalid (non-positive voxel).
@@ -405,10 +407,10 @@ where
     }
 
     /// Stages 4 and 5 with verification ([`PipelineConfig::verify_hypotheses`] = `k`): the
-    /// estimator's best `k` hypotheses, each refined on the base-grid clouds, and the one
-    /// whose refinement has the highest fitness (the first on a tie); with `None`, stage 4
-    /// then stage 5. Returns the chosen estimate, whether it counts as found, and its
-    /// refinement.
+    /// estimator's best `k` hypotheses (at least one), each that counts as found refined on
+    /// the base-grid clouds, and the one whose refinement has the highest fitness (the first
+    /// on a tie); when none counts as found, the first, invalid. With `None`, stage 4 then
+    /// stage 5. Returns the chosen estimate, whether it counts as found, and its refinement.
     ///
     /// # Errors
     /// The estimator's or refiner's, as [`Error::Stage`]; [`Error::Config`] when
@@ -431,8 +433,16 @@ where
                 "verifying hypotheses needs the refiner (refine = true)".into(),
             ));
         }
-        let hypotheses =
-            self.estimator.hypotheses(matches, k).map_err(|e| Error::stage("estimate", e))?;
+        let mut hypotheses = self
+            .estimator
+            .hypotheses(matches, k.max(1))
+            .map_err(|e| Error::stage("estimate", e))?;
+        // An estimator that offers none is asked for its estimate: verification then is the
+        // unverified path.
+        if hypotheses.is_empty() {
+            hypotheses
+                .push(self.estimator.estimate(matches).map_err(|e| Error::stage("estimate", e))?);
+        }
         let mut best: Option<(Estimate, Refinement)> = None;
         let mut fallback = None;
         for h in hypotheses {
@@ -445,12 +455,12 @@ where
                 best = Some((h, r));
             }
         }
-        Ok(match best {
-            Some((estimate, refinement)) => (estimate, true, Some(refinement)),
-            None => match fallback {
-                Some(estimate) => (estimate, false, None),
-                None => (self.estimate(matches, config)?.0, false, None),
-            },
+        // No hypothesis counts as found: the estimator's first (its best guess, for
+        // reporting), invalid.
+        Ok(match (best, fallback) {
+            (Some((estimate, refinement)), _) => (estimate, true, Some(refinement)),
+            (None, Some(estimate)) => (estimate, false, None),
+            (None, None) => (self.estimate(matches, config)?.0, false, None),
         })
     }
 

@@ -142,6 +142,11 @@ impl RegistrationBuilder {
         if self.verify_hypotheses == Some(0) {
             return Err(crate::Error::Config("verify at least 1 hypothesis".into()));
         }
+        if self.verify_hypotheses.is_some() && self.refine == Some(false) {
+            return Err(crate::Error::Config(
+                "verifying hypotheses refines each of them: it needs refinement on".into(),
+            ));
+        }
         // The descriptor is loaded at a placeholder voxel and rescaled per pair.
         let probe = PipelineConfig::for_base_voxel(self.voxel_m.unwrap_or(0.025), self.seed);
         let descriptor = AnyDescriptor::new(&self.descriptor, &probe)?;
@@ -263,7 +268,12 @@ impl Registration {
     /// An estimator that finds no transform is not an error: see [`Registered::valid`].
     pub fn register(&self, src: &PointCloud, tgt: &PointCloud) -> Result<Registered> {
         let (config, voxel_from_data) = self.config_for(src, tgt)?;
-        let descriptor = self.descriptor.at_base_voxel(&config)?;
+        // The learned descriptor keeps its own grids unless a voxel was given (rescaling them
+        // to the f32 base voxel would move them by its rounding).
+        let descriptor = match (&self.descriptor, self.settings.voxel_m) {
+            (AnyDescriptor::MsSvConv(..), None) => self.descriptor.clone(),
+            _ => self.descriptor.at_base_voxel(&config)?,
+        };
         let kind = self.settings.estimator;
         let pipeline =
             configured(&config, descriptor, kind)?.with_estimator(self.estimator_for(&config)?);

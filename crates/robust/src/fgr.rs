@@ -122,8 +122,8 @@ impl Fgr {
     /// at least [`MIN_CORRESPONDENCES`] and not collinear.
     ///
     /// # Errors
-    /// - [`Error::TooFewCorrespondences`] for fewer than 3 matches;
-    /// - [`Error::InvalidInput`] for a non-finite coordinate or more than `u32::MAX` matches.
+    /// [`Error::TooFewCorrespondences`] for fewer than 3 matches (finite coordinates and
+    /// `u32` indices are `MatchedPoints`' own invariants).
     pub fn run(&self, matches: &MatchedPoints) -> Result<FgrOutcome> {
         const OP: &str = "Fgr::estimate";
         crate::error::check_matches(OP, matches, MIN_CORRESPONDENCES)?;

@@ -143,16 +143,15 @@ impl EvalConfig {
     /// Every setting that changes a pair's result, as one string (the resume key).
     pub fn fingerprint(&self) -> String {
         format!(
-            "dataset={} descriptor={} model={:?} model_modified={:?} estimator={} voxel={:?} \
+            "dataset={} descriptor={} model={:?} model_fnv64={:?} estimator={} voxel={:?} \
              points={} tau1={} rot<{} trans<{} normals={:?} refine={} noise_bound={:?} seed={} \
              perturb={} knn={:?}{}",
             self.dataset.name(),
             self.descriptor.name(),
-            self.descriptor.model(),
-            // A model retrained in place is another run: its old results must not resume.
-            self.descriptor
-                .model()
-                .and_then(|m| std::fs::metadata(m).and_then(|m| m.modified()).ok()),
+            self.descriptor.model().and_then(Path::file_name),
+            // The model's content, not its path or time: shards on other machines merge, and
+            // a model retrained in place is another run whose old results must not resume.
+            self.descriptor.model().and_then(file_digest),
             self.estimator.name(),
             self.base_voxel_m.or(self.dataset.default_base_voxel_m()),
             self.num_points,
@@ -197,16 +196,47 @@ pub struct Silent;
 
 impl Progress for Silent {}
 
+/// FNV-1a over a file's bytes (stable across machines and builds, unlike std's hasher), or
+/// `None` when it cannot be read.
+fn file_digest(path: &Path) -> Option<u64> {
+    let bytes = std::fs::read(path).ok()?;
+    Some(
+        bytes.iter().fold(0xcbf2_9ce4_8422_2325_u64, |h, &b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+        }),
+    )
+}
+
 /// One of `count` disjoint parts of a dataset (`--shard INDEX/COUNT`, 0-based).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Shard {
-    /// Which part, `0 ≤ index < count`.
-    pub index: usize,
-    /// How many parts.
-    pub count: usize,
+    index: usize,
+    count: usize,
 }
 
 impl Shard {
+    /// Part `index` of `count`.
+    ///
+    /// # Errors
+    /// Unless `count ≥ 1` and `index < count`.
+    pub fn new(index: usize, count: usize) -> crate::Result<Self> {
+        crate::error::ensure!(
+            count >= 1 && index < count,
+            "--shard wants I/N with 0 <= I < N, got {index}/{count}"
+        );
+        Ok(Self { index, count })
+    }
+
+    /// Which part, `0 ≤ index < count`.
+    pub fn index(self) -> usize {
+        self.index
+    }
+
+    /// How many parts.
+    pub fn count(self) -> usize {
+        self.count
+    }
+
     /// Parses `I/N` (`0/3`, `2/3`).
     ///
     /// # Errors
@@ -216,11 +246,7 @@ impl Shard {
         let (index, count) = spec.split_once('/').ok_or_else(bad)?;
         let (index, count) =
             (index.trim().parse().map_err(|_| bad())?, count.trim().parse().map_err(|_| bad())?);
-        crate::error::ensure!(
-            count >= 1 && index < count,
-            "--shard wants I/N with 0 <= I < N, got {spec:?}"
-        );
-        Ok(Self { index, count })
+        Self::new(index, count).map_err(|_| bad())
     }
 
     /// Whether the pair at `position` (in dataset order) is this shard's.
@@ -277,13 +303,17 @@ pub fn run_with(config: &EvalConfig, progress: &dyn Progress) -> crate::Result<E
         tracing::debug!(scene = %s.scene, item = %s.item, reason = %s.reason, "skipped");
     }
     tracing::info!(pairs = list.pairs.len(), skipped = list.skipped.len(), "dataset loaded");
-    let pairs: Vec<&EvalPair> = selected_pairs(&list, config)
+    let training = training_scans(&config.descriptor)?;
+    // Over every pair of the run, not only this shard's: a shard refuses what the unsharded
+    // run would refuse.
+    let all: Vec<&EvalPair> = selected_pairs(&list, config).collect();
+    check_held_out(&all, config.split.as_ref(), &training)?;
+    let pairs: Vec<&EvalPair> = all
+        .into_iter()
         .enumerate()
         .filter(|(i, _)| config.shard.is_none_or(|s| s.contains(*i)))
         .map(|(_, p)| p)
         .collect();
-    let training = training_scans(&config.descriptor)?;
-    check_held_out(&pairs, config.split.as_ref(), &training)?;
 
     let fingerprint = config.fingerprint();
     let (mut done, ignored) = read_finished(&config.json_path, &fingerprint)?;
@@ -345,17 +375,21 @@ fn selected_pairs<'a>(
 
 /// Joins the results files of the shards of the run `config` describes (`config.shard`
 /// ignored) into that run's report, and writes their lines, in dataset order, to
-/// `config.json_path` (replacing it): the files an unsharded run would have written, pair for
-/// pair (times aside). A pair in no shard's file (it failed there, or its shard did not run)
-/// is reported as failed.
+/// `config.json_path` (its lines of other runs kept): the file an unsharded run would have
+/// written, pair for pair (times aside). A pair in no shard's file (it failed there, or its
+/// shard did not run) is reported as failed. With `config.split`, the pairs are checked as
+/// the unsharded run checks them.
 ///
 /// # Errors
-/// If the dataset cannot be loaded, a file cannot be read, or a file holds no line of this
-/// run (another configuration's shards).
+/// If the dataset cannot be loaded, a pair is not held out under the split, a file cannot be
+/// read, a file holds no line of this run (another configuration's shards), or two files
+/// hold the same pair (shards of two different partitions).
 pub fn merge(config: &EvalConfig, shard_files: &[PathBuf]) -> crate::Result<EvalReport> {
     let list = datasets::load(config.dataset, &config.root, &config.load).with_context(|| {
         format!("loading {} from {}", config.dataset.name(), config.root.display())
     })?;
+    let all: Vec<&EvalPair> = selected_pairs(&list, config).collect();
+    check_held_out(&all, config.split.as_ref(), &training_scans(&config.descriptor)?)?;
     let fingerprint = config.fingerprint();
     let mut done = results::Finished::new();
     for file in shard_files {
@@ -366,11 +400,21 @@ pub fn merge(config: &EvalConfig, shard_files: &[PathBuf]) -> crate::Result<Eval
              with the flags they were run with, --shard aside",
             file.display()
         );
-        done.extend(found);
+        for (key, result) in found {
+            crate::error::ensure!(
+                !done.contains_key(&key),
+                "pair {}/{} is in two shard files (the last: {}): merge the files of one \
+                 partition",
+                key.0,
+                key.1,
+                file.display()
+            );
+            done.insert(key, result);
+        }
     }
     let mut results = Vec::new();
     let mut failed = Vec::new();
-    for pair in selected_pairs(&list, config) {
+    for pair in all {
         match done.remove(&(pair.scene.clone(), pair.pair_id.clone())) {
             Some(result) => results.push(result),
             None => failed.push((
@@ -773,8 +817,11 @@ fn estimate_and_refine(
             n_inliers = e.inliers.len();
             t_est = e.t_tgt_from_src;
         }
-        // A refiner that fails while verifying is an error of the pair, not a miss.
-        Err(e @ msreg::Error::Stage { stage: "refine", .. }) => return Err(e.into()),
+        // A refiner that fails while verifying, or a configuration that cannot verify, is an
+        // error of the pair, not a miss.
+        Err(e @ (msreg::Error::Stage { stage: "refine", .. } | msreg::Error::Config(_))) => {
+            return Err(e.into());
+        }
         Err(e) => tracing::debug!(scene = %pair.scene, pair = %pair.pair_id, "estimator: {e}"),
     }
     let estimate_s = clock.elapsed().as_secs_f64();
@@ -812,15 +859,16 @@ mod tests {
     #[test]
     fn shards_parse_and_partition_the_positions() {
         let s = Shard::parse("2/3").unwrap();
-        assert_eq!(s, Shard { index: 2, count: 3 });
+        assert_eq!(s, Shard::new(2, 3).unwrap());
         let owned: Vec<usize> = (0..9).filter(|&i| s.contains(i)).collect();
         assert_eq!(owned, [2, 5, 8]);
         // Every position belongs to exactly one shard.
         for i in 0..20 {
-            let owners = (0..3).filter(|&k| Shard { index: k, count: 3 }.contains(i)).count();
+            let owners = (0..3).filter(|&k| Shard::new(k, 3).unwrap().contains(i)).count();
             assert_eq!(owners, 1, "position {i}");
         }
-        assert_eq!(Shard::parse(" 0 / 1 ").unwrap(), Shard { index: 0, count: 1 });
+        assert_eq!(Shard::parse(" 0 / 1 ").unwrap(), Shard::new(0, 1).unwrap());
+        assert!(Shard::new(0, 0).is_err() && Shard::new(3, 3).is_err());
         for bad in ["3/3", "1/0", "1", "a/3", "1/b", "-1/3", ""] {
             let err = Shard::parse(bad).unwrap_err().to_string();
             assert!(err.contains("--shard"), "{bad}: {err}");

@@ -77,16 +77,31 @@ pub struct ResultWriter {
     file: Mutex<std::fs::File>,
 }
 
-/// Writes `results` as the lines of the run `fingerprint` to `path`, replacing it (through a
-/// temporary file, so an interrupted write leaves the old file).
+/// Writes `results` as the lines of the run `fingerprint` to `path`, replacing that run's
+/// lines there and keeping every other run's (through a temporary file, so an interrupted
+/// write leaves the old file).
 ///
 /// # Errors
-/// If the file cannot be written.
+/// If the file cannot be read or written.
 pub fn write_all(path: &Path, fingerprint: &str, results: &[PairResult]) -> crate::Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let mut text = String::new();
+    match std::fs::read_to_string(path) {
+        Ok(old) => {
+            for line in old.lines() {
+                let of_this_run =
+                    serde_json::from_str::<Line>(line).is_ok_and(|l| l.run == fingerprint);
+                if !of_this_run && !line.trim().is_empty() {
+                    text += line;
+                    text.push('\n');
+                }
+            }
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+    }
     for result in results {
         let line = Line { run: fingerprint.to_owned(), result: result.clone() };
         text += &serde_json::to_string(&line)?;

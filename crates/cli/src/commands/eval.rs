@@ -1,7 +1,7 @@
 //! `cargo xtask eval --dataset … --root DIR`: the paper's evaluation protocol on every pair
 //! of a dataset, printing the per-scene table and writing the per-pair JSON lines, the
 //! Markdown table and the comparison charts (SVG and PNG) of every method evaluated on the
-//! same dataset folder (the engine is `xtask::eval`).
+//! same dataset folder (the engine is `msreg_bench::eval`).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -73,8 +73,8 @@ pub struct EvalArgs {
     /// Verify the estimator's best K hypotheses on the dense clouds: each refined by ICP, the
     /// highest fitness wins (needs --refine; SC²-PCR offers its seeds' hypotheses, the
     /// others one).
-    #[arg(long, value_name = "K", requires = "refine")]
-    verify: Option<usize>,
+    #[arg(long, value_name = "K", requires = "refine", value_parser = clap::value_parser!(u16).range(1..))]
+    verify: Option<u16>,
     /// TEASER noise bound, metres (default: 0.1 scaled by voxel / 0.025).
     #[arg(long)]
     noise_bound: Option<f64>,
@@ -206,7 +206,7 @@ fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
     }
     c.refine = args.refine;
     c.knn = args.knn;
-    c.verify = args.verify;
+    c.verify = args.verify.map(usize::from);
     c.noise_bound_m = args.noise_bound;
     c.seed = args.seed;
     c.perturbations = args

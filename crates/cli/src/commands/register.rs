@@ -77,8 +77,8 @@ pub struct RegisterArgs {
     knn: Option<usize>,
     /// Verify the estimator's best K hypotheses on the dense clouds: each refined by ICP, the
     /// highest fitness wins (SC²-PCR offers its seeds' hypotheses, the others one).
-    #[arg(long, value_name = "K")]
-    verify: Option<usize>,
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u16).range(1..))]
+    verify: Option<u16>,
     /// Print exactly one JSON object on stdout (and no log).
     #[arg(long)]
     pub(crate) json: bool,
@@ -272,7 +272,7 @@ pub(crate) fn builder(args: &RegisterArgs) -> msreg::RegistrationBuilder {
         builder = builder.knn(k);
     }
     if let Some(k) = args.verify {
-        builder = builder.verify_hypotheses(k);
+        builder = builder.verify_hypotheses(usize::from(k));
     }
     builder
 }
