@@ -173,6 +173,31 @@ pub fn degenerate_inputs<E: RobustEstimator>(make: impl Fn(u64) -> E) {
     }
 }
 
+/// `hypotheses(matches, k)` offers at least one and at most `k` candidates, the first being
+/// [`RobustEstimator::estimate`]'s, on a problem with `outlier_ratio` outliers.
+pub fn hypotheses_start_with_the_estimate<E: RobustEstimator>(
+    make: impl Fn(u64) -> E,
+    outlier_ratio: f64,
+) {
+    for seed in SEEDS {
+        let p = problem(500, outlier_ratio, 0.01, seed);
+        let estimator = make(seed);
+        let name = estimator.name();
+        let best = run(&estimator, &p.matches);
+        for k in [1, 5] {
+            let offered = estimator
+                .hypotheses(&p.matches, k)
+                .unwrap_or_else(|e| panic!("{name}, seed {seed}: unexpected error {e}"));
+            assert!(
+                (1..=k).contains(&offered.len()),
+                "{name}, seed {seed}: {} for k {k}",
+                offered.len()
+            );
+            assert_eq!(offered[0], best, "{name}, seed {seed}: the first is not the estimate");
+        }
+    }
+}
+
 /// The same seed gives the same estimate, twice and on one or two threads.
 pub fn deterministic<E: RobustEstimator + Sync>(make: impl Fn(u64) -> E, outlier_ratio: f64) {
     let in_pool = |threads: usize, estimator: &E, matches: &MatchedPoints| {
@@ -246,6 +271,10 @@ macro_rules! conformance_tests {
         #[test]
         fn conformance_degenerate_inputs() {
             $crate::testkit::conformance::degenerate_inputs($make);
+        }
+        #[test]
+        fn conformance_hypotheses() {
+            $crate::testkit::conformance::hypotheses_start_with_the_estimate($make, $swapped);
         }
         #[test]
         fn conformance_deterministic() {
