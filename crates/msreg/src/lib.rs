@@ -42,8 +42,8 @@ pub use descriptor::{AnyDescriptor, DescriptorChoice, DescriptorError, Descripto
 pub use error::{Error, Result};
 pub use estimator::{AnyEstimator, EstimatorKind};
 pub use pipeline::{
-    AnyMatcher, ClassicalPipeline, ConfigurablePipeline, Evaluation, Outcome, Pipeline, Prepared,
-    StageTimings, classical, classical_with, downsample_with_normals, evaluate, learned_with,
-    prepare, thin_for_matching,
+    AnyMatcher, ClassicalPipeline, ConfigurablePipeline, Estimated, Evaluation, Outcome, Pipeline,
+    Prepared, StageTimings, classical, classical_with, downsample_with_normals, evaluate,
+    learned_with, prepare, thin_for_matching,
 };
 pub use registration::{Registered, Registration, RegistrationBuilder};

@@ -86,6 +86,28 @@ pub struct Outcome {
     pub timings: StageTimings,
 }
 
+/// What stages 4 and 5 found ([`Pipeline::estimate_and_refine`]), with their times.
+#[derive(Debug, Clone)]
+pub struct Estimated {
+    /// The chosen estimate.
+    pub estimate: Estimate,
+    /// Whether it counts as found (valid, at least [`PipelineConfig::min_inliers`] inliers).
+    pub valid: bool,
+    /// Its refinement, when the pipeline refines and the estimate counts as found.
+    pub refinement: Option<Refinement>,
+    /// Estimation, seconds (with verification, the hypotheses' refinements too).
+    pub estimate_s: f64,
+    /// Refinement, seconds (0 with verification: counted in `estimate_s`).
+    pub refine_s: f64,
+}
+
+impl Estimated {
+    /// The final transform: refined when refinement ran.
+    pub fn t_tgt_from_src(&self) -> Isometry3<f64> {
+        self.refinement.as_ref().map_or(self.estimate.t_tgt_from_src, |r| r.t_tgt_from_src)
+    }
+}
+
 /// Errors of a registration against the ground truth.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Evaluation {
@@ -410,24 +432,42 @@ where
     /// estimator's best `k` hypotheses (at least one), each that counts as found refined on
     /// the base-grid clouds, and the one whose refinement has the highest fitness (the first
     /// on a tie); when none counts as found, the first, invalid. With `None`, stage 4 then
-    /// stage 5. Returns the chosen estimate, whether it counts as found, and its refinement.
+    /// stage 5.
     ///
     /// # Errors
-    /// The estimator's or refiner's, as [`Error::Stage`]; [`Error::Config`] when
-    /// verification is asked for without a refiner.
+    /// The estimator's or refiner's, as [`Error::Stage`] (`estimate` or `refine`);
+    /// [`Error::Config`] when verification is asked for without a refiner.
     pub fn estimate_and_refine(
         &self,
         matches: &MatchedPoints,
         src: &Prepared,
         tgt: &Prepared,
         config: &PipelineConfig,
-    ) -> Result<(Estimate, bool, Option<Refinement>)> {
-        let Some(k) = config.verify_hypotheses else {
+    ) -> Result<Estimated> {
+        let clock = Instant::now();
+        if config.verify_hypotheses.is_none() {
             let (estimate, valid) = self.estimate(matches, config)?;
+            let estimate_s = clock.elapsed().as_secs_f64();
+            let clock = Instant::now();
             let refinement =
                 if valid { self.refine(src, tgt, &estimate.t_tgt_from_src)? } else { None };
-            return Ok((estimate, valid, refinement));
-        };
+            let refine_s = clock.elapsed().as_secs_f64();
+            return Ok(Estimated { estimate, valid, refinement, estimate_s, refine_s });
+        }
+        let (estimate, valid, refinement) = self.verified(matches, src, tgt, config)?;
+        let estimate_s = clock.elapsed().as_secs_f64();
+        Ok(Estimated { estimate, valid, refinement, estimate_s, refine_s: 0.0 })
+    }
+
+    /// Verification: see [`Pipeline::estimate_and_refine`].
+    fn verified(
+        &self,
+        matches: &MatchedPoints,
+        src: &Prepared,
+        tgt: &Prepared,
+        config: &PipelineConfig,
+    ) -> Result<(Estimate, bool, Option<Refinement>)> {
+        let k = config.verify_hypotheses.unwrap_or(1);
         if self.refiner.is_none() {
             return Err(Error::Config(
                 "verifying hypotheses needs the refiner (refine = true)".into(),
@@ -522,25 +562,12 @@ where
         timings.match_ = clock.elapsed().as_secs_f64();
         tracing::info!(correspondences = matches.len(), "matched");
 
-        let clock = Instant::now();
-        let (estimate, valid, refinement) = if config.verify_hypotheses.is_some() {
-            // Estimation and refinement interleave: their time is reported as estimation.
-            self.estimate_and_refine(&matches, &src_p, &tgt_p, config)?
-        } else {
-            let (estimate, valid) = self.estimate(&matches, config)?;
-            timings.estimate = clock.elapsed().as_secs_f64();
-            let clock = Instant::now();
-            let refinement =
-                if valid { self.refine(&src_p, &tgt_p, &estimate.t_tgt_from_src)? } else { None };
-            timings.refine = clock.elapsed().as_secs_f64();
-            (estimate, valid, refinement)
-        };
-        if config.verify_hypotheses.is_some() {
-            timings.estimate = clock.elapsed().as_secs_f64();
-        }
-        tracing::info!(inliers = estimate.inliers.len(), valid, "estimated");
-        let t_tgt_from_src =
-            refinement.as_ref().map_or(estimate.t_tgt_from_src, |r| r.t_tgt_from_src);
+        let found = self.estimate_and_refine(&matches, &src_p, &tgt_p, config)?;
+        timings.estimate = found.estimate_s;
+        timings.refine = found.refine_s;
+        tracing::info!(inliers = found.estimate.inliers.len(), valid = found.valid, "estimated");
+        let t_tgt_from_src = found.t_tgt_from_src();
+        let Estimated { estimate, valid, refinement, .. } = found;
         Ok(Outcome { t_tgt_from_src, valid, matches, estimate, refinement, timings })
     }
 }

@@ -799,45 +799,28 @@ fn estimate_and_refine(
     pair: &EvalPair,
 ) -> crate::Result<Found> {
     let clock = Instant::now();
-    let (mut t_est, mut valid, mut n_inliers) = (Isometry3::identity(), false, 0);
-    let mut verified = None;
-    let estimated = if p.verify_hypotheses.is_some() {
-        pipeline
-            .estimate_and_refine(matches, &src.fragment.prepared, &tgt.fragment.prepared, p)
-            .map(|(e, found, r)| {
-                verified = Some(r);
-                (e, found)
+    match pipeline.estimate_and_refine(matches, &src.fragment.prepared, &tgt.fragment.prepared, p) {
+        Ok(found) => Ok(Found {
+            t_tgt_from_src: found.t_tgt_from_src(),
+            valid: found.valid,
+            n_inliers: found.estimate.inliers.len(),
+            estimate_s: found.estimate_s,
+            refine_s: found.refine_s,
+        }),
+        // The estimator failing (too few matches, degenerate input) is a missed
+        // registration; a refiner that fails or a configuration that cannot run is not.
+        Err(msreg::Error::Stage { stage: "estimate", source }) => {
+            tracing::debug!(scene = %pair.scene, pair = %pair.pair_id, "estimator: {source}");
+            Ok(Found {
+                t_tgt_from_src: Isometry3::identity(),
+                valid: false,
+                n_inliers: 0,
+                estimate_s: clock.elapsed().as_secs_f64(),
+                refine_s: 0.0,
             })
-    } else {
-        pipeline.estimate(matches, p)
-    };
-    match estimated {
-        Ok((e, found)) => {
-            valid = found;
-            n_inliers = e.inliers.len();
-            t_est = e.t_tgt_from_src;
         }
-        // A refiner that fails while verifying, or a configuration that cannot verify, is an
-        // error of the pair, not a miss.
-        Err(e @ (msreg::Error::Stage { stage: "refine", .. } | msreg::Error::Config(_))) => {
-            return Err(e.into());
-        }
-        Err(e) => tracing::debug!(scene = %pair.scene, pair = %pair.pair_id, "estimator: {e}"),
+        Err(e) => Err(e.into()),
     }
-    let estimate_s = clock.elapsed().as_secs_f64();
-
-    let clock = Instant::now();
-    let refinement = match verified {
-        Some(r) => r,
-        None if valid => pipeline.refine(&src.fragment.prepared, &tgt.fragment.prepared, &t_est)?,
-        None => None,
-    };
-    if let Some(r) = refinement {
-        t_est = r.t_tgt_from_src;
-    }
-    let refine_s = clock.elapsed().as_secs_f64();
-
-    Ok(Found { t_tgt_from_src: t_est, valid, n_inliers, estimate_s, refine_s })
 }
 
 /// The SRE's sample: `n` random source points (all when there are fewer), from its own seeded
