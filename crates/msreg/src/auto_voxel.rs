@@ -24,10 +24,10 @@ pub fn auto_base_voxel(cloud: &PointCloud, fpfh_voxel_factor: f32) -> Result<f32
     crate::error::check_positive_length("the FPFH factor", fpfh_voxel_factor)?;
     let (lo, hi) = cloud
         .bounding_box()
-        .ok_or_else(|| Error::Config("cannot choose a voxel size for an empty cloud".into()))?;
+        .ok_or_else(|| Error::Input("cannot choose a voxel size for an empty cloud".into()))?;
     let diagonal = (hi - lo).norm();
     if !(diagonal.is_finite() && diagonal > 0.0) {
-        return Err(Error::Config("cannot choose a voxel size: all points coincide".into()));
+        return Err(Error::Input("cannot choose a voxel size: all points coincide".into()));
     }
     let mut voxel = diagonal / 100.0;
     for _ in 0..2 {
@@ -49,7 +49,7 @@ fn median_spacing(cloud: &PointCloud) -> Result<f32> {
         .filter_map(|p| tree.nearest_k(p, 2).get(1).map(|n| n.distance_sq.sqrt()))
         .collect();
     if spacing.is_empty() {
-        return Err(Error::Config("cannot choose a voxel size from a single point".into()));
+        return Err(Error::Input("cannot choose a voxel size from a single point".into()));
     }
     let mid = spacing.len() / 2;
     Ok(*spacing.select_nth_unstable_by(mid, f32::total_cmp).1)

@@ -9,6 +9,10 @@ pub enum Error {
     /// describe the FPFH grid, …).
     #[error("invalid configuration: {0}")]
     Config(String),
+    /// The input clouds cannot be registered as given (empty, all points coincident, a
+    /// single point to choose a voxel from).
+    #[error("invalid input: {0}")]
+    Input(String),
     /// Bad input clouds or a geometric stage's failure (empty cloud, non-finite point,
     /// too many voxels, descriptor and cloud lengths that differ).
     #[error(transparent)]

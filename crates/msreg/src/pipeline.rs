@@ -176,7 +176,7 @@ pub fn thin_for_matching(
     voxel_m: f32,
 ) -> Result<(PointCloud, Descriptors)> {
     if descriptors.len() != cloud.len() {
-        return Err(Error::Config(format!(
+        return Err(Error::Input(format!(
             "{} descriptors for {} points",
             descriptors.len(),
             cloud.len()

@@ -131,7 +131,7 @@ impl ResultWriter {
             .open(path)
             .with_context(|| format!("opening {}", path.display()))?;
         if unfinished {
-            file.write_all(b"\n")?;
+            file.write_all(b"\n").with_context(|| format!("writing {}", path.display()))?;
         }
         Ok(Self {
             path: path.to_path_buf(),
@@ -150,7 +150,7 @@ impl ResultWriter {
         let mut file =
             self.file.lock().map_err(|_| crate::Error::Eval("result writer poisoned".into()))?;
         writeln!(file, "{line}").with_context(|| format!("writing {}", self.path.display()))?;
-        file.flush()?;
+        file.flush().with_context(|| format!("writing {}", self.path.display()))?;
         Ok(())
     }
 }
