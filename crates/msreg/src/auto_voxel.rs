@@ -37,6 +37,18 @@ pub fn auto_base_voxel(cloud: &PointCloud, fpfh_voxel_factor: f32) -> Result<f32
     Ok((voxel / fpfh_voxel_factor).max(median_spacing(cloud)?))
 }
 
+/// The base voxel for registering `src` to `tgt` when none is given: [`auto_base_voxel`] of
+/// each at the pipeline's FPFH factor, the coarser of the two (so that both clouds keep
+/// about 5000 FPFH points or fewer).
+///
+/// # Errors
+/// As [`auto_base_voxel`], naming the cloud.
+pub fn auto_base_voxel_for_pair(src: &PointCloud, tgt: &PointCloud) -> Result<f32> {
+    let factor = crate::PipelineConfig::for_base_voxel(1.0, 0).fpfh_voxel_factor;
+    let src_m = auto_base_voxel(src, factor).map_err(|e| e.on("source"))?;
+    Ok(src_m.max(auto_base_voxel(tgt, factor).map_err(|e| e.on("target"))?))
+}
+
 /// Median distance from a point to its nearest neighbour, over at most 2000 evenly spread
 /// points.
 fn median_spacing(cloud: &PointCloud) -> Result<f32> {

@@ -36,7 +36,7 @@ pub mod estimator;
 pub mod pipeline;
 mod registration;
 
-pub use auto_voxel::auto_base_voxel;
+pub use auto_voxel::{auto_base_voxel, auto_base_voxel_for_pair};
 pub use config::{DescribeAt, NormalsTowards, PipelineConfig};
 pub use descriptor::{AnyDescriptor, DescriptorChoice, DescriptorError, DescriptorKind};
 pub use error::{Error, Result};

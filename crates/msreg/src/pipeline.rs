@@ -19,9 +19,9 @@ use msreg_model::MsSvConvExtractor;
 use msreg_robust::{Icp, Ransac};
 use nalgebra::Isometry3;
 
+use crate::Result;
 use crate::estimator::ransac_config;
 use crate::{AnyDescriptor, AnyEstimator, DescribeAt, Error, NormalsTowards, PipelineConfig};
-use crate::{EstimatorKind, Result};
 
 /// Correspondences kept by the k-nearest matcher ([`PipelineConfig::knn`]): what SC²-PCR's
 /// paper solves per pair.
@@ -292,9 +292,7 @@ pub fn classical_with(
     config: &PipelineConfig,
     estimator: AnyEstimator,
 ) -> Result<ConfigurablePipeline> {
-    Ok(classical(config)?
-        .with_extractor(AnyDescriptor::Fpfh(fpfh(config)))
-        .with_estimator(estimator))
+    configured(config, AnyDescriptor::Fpfh(fpfh(config)), estimator)
 }
 
 /// [`classical_with`] with the learned descriptor in place of FPFH, describing (and matching)
@@ -308,18 +306,11 @@ pub fn learned_with(
     model: std::path::PathBuf,
     estimator: AnyEstimator,
 ) -> Result<ConfigurablePipeline> {
-    if config.describe_at != DescribeAt::BaseGrid {
-        return Err(Error::Config(
-            "the learned descriptor describes the base-grid clouds (set describe_at = BaseGrid)"
-                .into(),
-        ));
-    }
-    Ok(classical(config)?
-        .with_extractor(AnyDescriptor::MsSvConv(Box::new(extractor), model))
-        .with_estimator(estimator))
+    configured(config, AnyDescriptor::MsSvConv(Box::new(extractor), model), estimator)
 }
 
-/// The pipeline `config` describes with the estimator of `kind` and `descriptor`.
+/// The pipeline `config` describes with `descriptor` and `estimator` (built, for our own,
+/// by [`AnyEstimator::new`] from the same `config`).
 ///
 /// # Errors
 /// As [`classical`], and if a learned descriptor meets a `config` that describes the FPFH
@@ -327,7 +318,7 @@ pub fn learned_with(
 pub fn configured(
     config: &PipelineConfig,
     descriptor: AnyDescriptor,
-    kind: EstimatorKind,
+    estimator: AnyEstimator,
 ) -> Result<ConfigurablePipeline> {
     if matches!(descriptor, AnyDescriptor::MsSvConv(..))
         && config.describe_at != DescribeAt::BaseGrid
@@ -337,9 +328,7 @@ pub fn configured(
                 .into(),
         ));
     }
-    Ok(classical(config)?
-        .with_extractor(descriptor)
-        .with_estimator(AnyEstimator::new(kind, config)?))
+    Ok(classical(config)?.with_extractor(descriptor).with_estimator(estimator))
 }
 
 impl<D, M, E, R> Pipeline<D, M, E, R> {

@@ -11,7 +11,7 @@ use crate::estimator::teaser_config;
 use crate::pipeline::{Outcome, configured};
 use crate::{
     AnyDescriptor, AnyEstimator, DescribeAt, DescriptorChoice, EstimatorKind, NormalsTowards,
-    PipelineConfig, Result, auto_base_voxel,
+    PipelineConfig, Result, auto_base_voxel_for_pair,
 };
 
 /// A change to TEASER's default settings at the chosen voxel.
@@ -67,7 +67,7 @@ impl RegistrationBuilder {
 
     /// The data's base resolution, metres (2.5 cm for 3DMatch, ~2 mm for the bunny); FPFH
     /// works at twice it, ICP at it. Default: the learned model's finest grid, or for FPFH
-    /// one chosen from each pair ([`auto_base_voxel`]).
+    /// one chosen from each pair ([`auto_base_voxel_for_pair`]).
     pub fn voxel_m(mut self, voxel_m: f32) -> Self {
         self.voxel_m = Some(voxel_m);
         self
@@ -220,10 +220,7 @@ impl Registration {
         let (base_voxel_m, from_data) = match s.voxel_m.or(model_grid) {
             Some(v) => (v, false),
             None => {
-                let factor = PipelineConfig::for_base_voxel(1.0, s.seed).fpfh_voxel_factor;
-                let v = auto_base_voxel(src, factor)
-                    .map_err(|e| e.on("source"))?
-                    .max(auto_base_voxel(tgt, factor).map_err(|e| e.on("target"))?);
+                let v = auto_base_voxel_for_pair(src, tgt)?;
                 tracing::info!(voxel_m = v, "no voxel given: chose a base voxel from the data");
                 (v, true)
             }
@@ -274,9 +271,7 @@ impl Registration {
             (AnyDescriptor::MsSvConv(..), None) => self.descriptor.clone(),
             _ => self.descriptor.at_base_voxel(&config)?,
         };
-        let kind = self.settings.estimator;
-        let pipeline =
-            configured(&config, descriptor, kind)?.with_estimator(self.estimator_for(&config)?);
+        let pipeline = configured(&config, descriptor, self.estimator_for(&config)?)?;
         let outcome = pipeline.run(src, tgt, &config)?;
         Ok(Registered { outcome, config, voxel_from_data })
     }

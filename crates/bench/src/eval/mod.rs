@@ -43,7 +43,7 @@ use msreg::estimator::teaser_config;
 use msreg::pipeline::configured;
 use msreg::{
     AnyDescriptor, AnyEstimator, ConfigurablePipeline, DescribeAt, DescriptorChoice, EstimatorKind,
-    NormalsTowards, PipelineConfig, auto_base_voxel, prepare,
+    NormalsTowards, PipelineConfig, auto_base_voxel_for_pair, prepare,
 };
 use results::{ResultWriter, read_finished};
 
@@ -569,10 +569,9 @@ fn base_voxel(
         crate::error::ensure!(v.is_finite() && v > 0.0, "the base voxel must be positive, got {v}");
         return Ok(v);
     }
-    let factor = PipelineConfig::for_base_voxel(1.0, 0).fpfh_voxel_factor;
     let src = datasets::load_fragment(&pair.src)?;
     let tgt = datasets::load_fragment(&pair.tgt)?;
-    Ok(auto_base_voxel(&src, factor)?.max(auto_base_voxel(&tgt, factor)?))
+    Ok(auto_base_voxel_for_pair(&src, &tgt)?)
 }
 
 /// The pipeline configuration of one pair.
@@ -599,15 +598,16 @@ fn pipeline(
     p: &PipelineConfig,
     descriptor: AnyDescriptor,
 ) -> crate::Result<ConfigurablePipeline> {
-    let pipeline = configured(p, descriptor, config.estimator)?;
-    Ok(match (config.estimator, config.noise_bound_m) {
+    let estimator = match (config.estimator, config.noise_bound_m) {
         (EstimatorKind::Teaser, Some(noise_bound_m)) => {
-            pipeline.with_estimator(AnyEstimator::Teaser(Teaser::new(
-                msreg_robust::TeaserConfig { noise_bound_m, ..teaser_config(p) },
-            )?))
+            AnyEstimator::Teaser(Teaser::new(msreg_robust::TeaserConfig {
+                noise_bound_m,
+                ..teaser_config(p)
+            })?)
         }
-        _ => pipeline,
-    })
+        (kind, _) => AnyEstimator::new(kind, p)?,
+    };
+    Ok(configured(p, descriptor, estimator)?)
 }
 
 /// A fragment ready for matching, and what it cost.
