@@ -246,6 +246,7 @@ fn register_with_a_learned_model_file() {
         shared_weights: true,
         width: 0.125,
         descriptor_dim: 32,
+        fpfh_input: None,
     };
     let model = dir.join("tiny.safetensors");
     let trainer = msreg_model::trainer::Trainer::new(

@@ -22,6 +22,7 @@ fn main() {
         shared_weights: true,
         width,
         descriptor_dim: 32,
+        fpfh_input: None,
     };
     let trainer = Trainer::new(&config, TrainConfig::from_scratch(1, 0)).unwrap();
     let model = trainer.model();

@@ -27,6 +27,52 @@ pub struct ModelConfig {
     /// Length of the output descriptor (32 in the paper).
     #[serde(default = "default_descriptor_dim")]
     pub descriptor_dim: usize,
+    /// Rotation-invariant point inputs beside the heads (a departure from the paper,
+    /// docs/model.md): each point's FPFH, fed to the fusion MLP. Absent in the paper's
+    /// configuration and in every model file written before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fpfh_input: Option<FpfhInput>,
+}
+
+/// How the FPFH input of [`ModelConfig::fpfh_input`] is computed from a cloud's points, in
+/// units of the finest grid (so it follows `--voxel` as the heads do): the cloud voxelised
+/// at `grid_factor` finest grids, normals within `normal_radius_voxels` of those voxels,
+/// oriented consistently over the surface (frame-independent), FPFH within
+/// `feature_radius_voxels` (100 neighbours), each point given its voxel's histogram.
+/// The defaults are the classical recipe's at the base voxel (FPFH at 2 base voxels, normals
+/// from 2 FPFH voxels, features from 5).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FpfhInput {
+    /// The FPFH voxel, in finest grids.
+    #[serde(default = "default_fpfh_grid_factor")]
+    pub grid_factor: f64,
+    /// Normal radius, in FPFH voxels.
+    #[serde(default = "default_normal_radius_voxels")]
+    pub normal_radius_voxels: f64,
+    /// Feature radius, in FPFH voxels.
+    #[serde(default = "default_feature_radius_voxels")]
+    pub feature_radius_voxels: f64,
+}
+
+impl Default for FpfhInput {
+    fn default() -> Self {
+        Self {
+            grid_factor: default_fpfh_grid_factor(),
+            normal_radius_voxels: default_normal_radius_voxels(),
+            feature_radius_voxels: default_feature_radius_voxels(),
+        }
+    }
+}
+
+fn default_fpfh_grid_factor() -> f64 {
+    2.0
+}
+fn default_normal_radius_voxels() -> f64 {
+    2.0
+}
+fn default_feature_radius_voxels() -> f64 {
+    5.0
 }
 
 fn default_shared() -> bool {
@@ -69,6 +115,7 @@ impl ModelConfig {
             shared_weights: true,
             width: 1.0,
             descriptor_dim: 32,
+            fpfh_input: None,
         }
     }
 
@@ -127,6 +174,14 @@ impl ModelConfig {
         }
         if self.descriptor_dim == 0 {
             return bad("descriptor_dim is 0".into());
+        }
+        if let Some(f) = &self.fpfh_input {
+            let lengths =
+                [("grid_factor", f.grid_factor), ("normal_radius_voxels", f.normal_radius_voxels)];
+            let lengths = lengths.into_iter().chain([("feature_radius_voxels", f.feature_radius_voxels)]);
+            if let Some((name, v)) = lengths.into_iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+                return bad(format!("fpfh_input.{name} {v} is not a positive finite number"));
+            }
         }
         Ok(())
     }
@@ -201,6 +256,13 @@ mod tests {
             (ModelConfig { width: 0.0, ..base.clone() }, "width 0"),
             (ModelConfig { width: f64::NAN, ..base.clone() }, "width NaN"),
             (ModelConfig { descriptor_dim: 0, ..base.clone() }, "descriptor_dim"),
+            (
+                ModelConfig {
+                    fpfh_input: Some(FpfhInput { grid_factor: 0.0, ..FpfhInput::default() }),
+                    ..base.clone()
+                },
+                "fpfh_input.grid_factor 0",
+            ),
         ] {
             let err = config.validate().unwrap_err().to_string();
             assert!(err.contains(needle), "{err}");
@@ -216,5 +278,10 @@ mod tests {
         assert_eq!(ModelConfig::from_toml_str(&text).unwrap(), c);
         let err = ModelConfig::from_toml_str(&format!("{text}\nwidht = 2.0\n")).unwrap_err();
         assert!(err.to_string().contains("widht"), "{err}");
+        // A configuration without FPFH input is written as before it existed.
+        assert!(!text.contains("fpfh"), "{text}");
+        let with = ModelConfig { fpfh_input: Some(FpfhInput::default()), ..c };
+        let text = with.to_toml_string().unwrap();
+        assert_eq!(ModelConfig::from_toml_str(&text).unwrap(), with);
     }
 }

@@ -7,6 +7,7 @@
 //!
 //! - [`config`]: the TOML model configurations (grids, shared weights, width).
 //! - [`unet`], [`network`]: the sparse U-Net head and the multi-scale network.
+//! - [`fpfh_input`]: the rotation-invariant point inputs an optional fusion reads.
 //! - [`voxelize`]: clouds to voxels and back (the per-point gather).
 //! - [`params`]: trainable parameters versus BatchNorm buffers.
 //! - [`loss`], [`optim`]: the hardest-contrastive loss and SGD with momentum.
@@ -17,6 +18,7 @@
 pub mod config;
 pub mod error;
 pub mod extractor;
+pub mod fpfh_input;
 pub mod loss;
 pub mod model_file;
 pub mod network;
@@ -28,7 +30,7 @@ pub mod unet;
 pub mod validation;
 pub mod voxelize;
 
-pub use config::{ModelConfig, UnetChannels};
+pub use config::{FpfhInput, ModelConfig, UnetChannels};
 pub use error::{Error, Result};
 pub use extractor::MsSvConvExtractor;
 pub use network::{MsSvConv, l2_normalize};

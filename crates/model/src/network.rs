@@ -8,8 +8,11 @@ use candle_nn::{Init, Linear, Module as _, VarBuilder};
 use msreg_sparse_conv::{BatchNormConfig, SparseBatchNorm, sparse_batch_norm};
 use nalgebra::Point3;
 
+use rayon::prelude::*;
+
 use crate::config::ModelConfig;
 use crate::error::Result;
+use crate::fpfh_input::{FPFH_INPUT_DIM, fpfh_input_rows};
 use crate::unet::SparseUnet;
 use crate::voxelize::voxelize_batch;
 
@@ -63,6 +66,8 @@ struct Head {
 ///
 /// Parameter names (what a weight file holds): `heads.{h}.unet.…`, `heads.{h}.post_mlp.…`
 /// (one head `h = 0` with shared weights, one per grid otherwise) and `fusion.{0,1}.…`.
+/// With [`ModelConfig::fpfh_input`] the first fusion block also reads each point's FPFH
+/// input, its weight's last [`FPFH_INPUT_DIM`] columns.
 #[derive(Debug, Clone)]
 pub struct MsSvConv {
     config: ModelConfig,
@@ -93,10 +98,16 @@ impl MsSvConv {
             .collect::<Result<Vec<_>>>()?;
         let vf = vb.pp("fusion");
         let fusion = [
-            MlpBlock::new(config.num_heads() * dim, dim, false, 0.05, vf.pp("0"))?,
+            MlpBlock::new(Self::fusion_inputs(config), dim, false, 0.05, vf.pp("0"))?,
             MlpBlock::new(dim, dim, false, 0.05, vf.pp("1"))?,
         ];
         Ok(Self { config: config.clone(), heads, fusion, device: vb.device().clone() })
+    }
+
+    /// Columns the first fusion block reads: every head's descriptor, then the FPFH input.
+    pub fn fusion_inputs(config: &ModelConfig) -> usize {
+        let fpfh = if config.fpfh_input.is_some() { FPFH_INPUT_DIM } else { 0 };
+        config.num_heads() * config.descriptor_dim + fpfh
     }
 
     /// The same weights on grids rescaled so that the finest is `finest_m` (see
@@ -129,7 +140,7 @@ impl MsSvConv {
     /// [`crate::Error::Input`] for an empty cloud or a non-finite point; engine errors (in
     /// training, a level with fewer than 2 voxels).
     pub fn forward_t(&self, clouds: &[&[Point3<f32>]], train: bool) -> Result<Tensor> {
-        let per_head = self
+        let mut per_head = self
             .config
             .grid_sizes_m
             .iter()
@@ -142,6 +153,16 @@ impl MsSvConv {
                 l2_normalize(&head.post_mlp.forward_t(&points, train)?)
             })
             .collect::<Result<Vec<_>>>()?;
+        if let Some(input) = &self.config.fpfh_input {
+            let finest_m = self.config.grid_sizes_m[0];
+            let rows = clouds
+                .par_iter()
+                .map(|c| fpfh_input_rows(c, finest_m, input))
+                .collect::<Result<Vec<_>>>()?
+                .concat();
+            let n = rows.len() / FPFH_INPUT_DIM;
+            per_head.push(Tensor::from_vec(rows, (n, FPFH_INPUT_DIM), &self.device)?);
+        }
         let x = Tensor::cat(&per_head, 1)?;
         let x = self.fusion[1].forward_t(&self.fusion[0].forward_t(&x, train)?, train)?;
         l2_normalize(&x)

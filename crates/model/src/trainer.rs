@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use candle_core::{DType, Device};
+use candle_core::{DType, Device, Tensor};
 use candle_nn::VarMap;
 use msreg_geometry::Correspondence;
 use msreg_geometry::ports::{PairSource, TrainingPair};
@@ -23,9 +23,10 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::config::ModelConfig;
+use crate::config::{FpfhInput, ModelConfig};
 use crate::error::{Error, Result};
 use crate::extractor::MsSvConvExtractor;
+use crate::fpfh_input::FPFH_INPUT_DIM;
 use crate::loss::{ContrastiveConfig, hardest_contrastive};
 use crate::model_file::{
     OPTIM_PREFIX, Provenance, load_into_varmap, read_model_file, varmap_tensors, write_model_file,
@@ -35,6 +36,9 @@ use crate::optim::{Sgd, SgdConfig};
 use crate::params::trainable_vars;
 use crate::seeded_init::seeded_var_builder;
 use crate::validation::{MatchTest, ValidationReport, validate};
+
+/// The first fusion block's weight, whose columns the FPFH input extends.
+const FUSION_IN_WEIGHT: &str = "fusion.0.linear.weight";
 
 /// What a training run does.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -195,11 +199,55 @@ impl Trainer {
         grid_sizes_m: Option<Vec<f64>>,
         config: TrainConfig,
     ) -> Result<Self> {
-        let file = read_model_file(path, &Device::Cpu)?;
-        let model_config = match grid_sizes_m {
+        Self::fine_tuning(path, grid_sizes_m, None, config)
+    }
+
+    /// Starts from a model file as [`Self::from_model_file`] does, giving a network that has
+    /// no FPFH input the input `fpfh_input` ([`ModelConfig::fpfh_input`]): the first fusion
+    /// block's new columns start at zero, so the network describes exactly as the file's
+    /// does until training moves them.
+    ///
+    /// # Errors
+    /// [`Error::Config`] if the file's network already reads FPFH; those of
+    /// [`Self::from_model_file`].
+    pub fn adding_fpfh_input(
+        path: &Path,
+        grid_sizes_m: Option<Vec<f64>>,
+        fpfh_input: FpfhInput,
+        config: TrainConfig,
+    ) -> Result<Self> {
+        Self::fine_tuning(path, grid_sizes_m, Some(fpfh_input), config)
+    }
+
+    fn fine_tuning(
+        path: &Path,
+        grid_sizes_m: Option<Vec<f64>>,
+        add_fpfh_input: Option<FpfhInput>,
+        config: TrainConfig,
+    ) -> Result<Self> {
+        let mut file = read_model_file(path, &Device::Cpu)?;
+        let mut model_config = match grid_sizes_m {
             Some(g) => file.config.with_grids(g)?,
             None => file.config.clone(),
         };
+        if let Some(input) = add_fpfh_input {
+            if file.config.fpfh_input.is_some() {
+                return Err(Error::Config(format!(
+                    "{} already reads FPFH inputs",
+                    path.display()
+                )));
+            }
+            model_config.fpfh_input = Some(input);
+            let weight = file.tensors.get(FUSION_IN_WEIGHT).ok_or_else(|| {
+                Error::WeightsMismatch {
+                    path: path.to_path_buf(),
+                    detail: format!("tensor {FUSION_IN_WEIGHT} is missing"),
+                }
+            })?;
+            let zeros = Tensor::zeros((weight.dim(0)?, FPFH_INPUT_DIM), weight.dtype(), weight.device())?;
+            let widened = Tensor::cat(&[weight, &zeros], 1)?;
+            file.tensors.insert(FUSION_IN_WEIGHT.to_owned(), widened);
+        }
         let mut trainer = Self::new(&model_config, config)?;
         load_into_varmap(path, &file, &trainer.varmap)?;
         trainer.provenance.notes.insert("parent_model".into(), path.display().to_string());

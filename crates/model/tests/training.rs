@@ -12,7 +12,7 @@ use std::sync::atomic::AtomicBool;
 
 use common::{moved_copy_pair, room_scan, tiny_config};
 use msreg_geometry::ports::{DescriptorExtractor, PairSource, TrainingPair};
-use msreg_model::MsSvConvExtractor;
+use msreg_model::{FpfhInput, MsSvConvExtractor};
 use msreg_model::trainer::{TrainConfig, TrainEvent, Trainer};
 use msreg_model::validation::{MatchTest, inlier_ratio};
 
@@ -160,6 +160,48 @@ fn save_load_gives_identical_descriptors() {
     // A model fine-tuned from this one has seen what it saw (eval's held-out check).
     let child = Trainer::from_model_file(&path, None, quick_config(1)).unwrap();
     assert_eq!(child.provenance().training_data, vec!["synthetic room".to_string()]);
+}
+
+#[test]
+fn adding_fpfh_input_keeps_the_parent_descriptors_then_learns_to_use_them() {
+    let cloud = room_scan(0.08);
+    let pair = moved_copy_pair(&cloud);
+    let mut parent = Trainer::new(&tiny_config(), quick_config(2)).unwrap();
+    parent.run(&OnePair(pair.clone()), &[], None, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    let path = temp_path("fpfh-parent");
+    parent.save_model(&path).unwrap();
+    let before = parent.extractor().describe(&cloud).unwrap();
+
+    let input = FpfhInput::default();
+    let mut child = Trainer::adding_fpfh_input(&path, None, input, quick_config(3)).unwrap();
+    assert_eq!(child.model().config().fpfh_input, Some(input));
+    // The new columns start at zero: the child describes as its parent does.
+    let start = child.extractor().describe(&cloud).unwrap();
+    let max_diff =
+        before.as_slice().iter().zip(start.as_slice()).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+    assert!(max_diff < 1e-5, "descriptors moved by {max_diff} before any step");
+    // Training moves them: the FPFH inputs now change the descriptors.
+    child.run(&OnePair(pair), &[], None, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    let weight = fusion_fpfh_columns(&child);
+    assert!(weight > 0.0, "the FPFH columns are still zero after 3 steps");
+    // Its file round-trips, and a second addition is refused.
+    let child_path = temp_path("fpfh-child");
+    child.save_model(&child_path).unwrap();
+    let (loaded, file) = MsSvConvExtractor::from_file(&child_path).unwrap();
+    assert_eq!(file.config.fpfh_input, Some(input));
+    let direct = child.extractor().describe(&cloud).unwrap();
+    assert_eq!(loaded.describe(&cloud).unwrap().as_slice(), direct.as_slice());
+    let again = Trainer::adding_fpfh_input(&child_path, None, input, quick_config(1));
+    assert!(again.unwrap_err().to_string().contains("already reads FPFH"));
+}
+
+/// The largest magnitude in the first fusion block's FPFH columns.
+fn fusion_fpfh_columns(trainer: &Trainer) -> f32 {
+    let data = trainer.varmap().data().lock().unwrap();
+    let w = data["fusion.0.linear.weight"].as_tensor();
+    let cols = w.dim(1).unwrap();
+    let fpfh = w.narrow(1, cols - msreg_model::fpfh_input::FPFH_INPUT_DIM, msreg_model::fpfh_input::FPFH_INPUT_DIM).unwrap();
+    fpfh.abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap()
 }
 
 #[test]

@@ -264,6 +264,7 @@ fn worker(args: &ModelBenchArgs) -> anyhow::Result<ExitCode> {
         shared_weights: true,
         width: args.width,
         descriptor_dim: 32,
+        fpfh_input: None,
     };
     let threads = rayon::current_num_threads();
     let (times, points, params) = match args.case {

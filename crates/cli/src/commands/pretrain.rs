@@ -114,6 +114,7 @@ pub(crate) fn run(args: &PretrainArgs) -> anyhow::Result<ExitCode> {
         config: (!args.resume).then(|| c.model.clone()),
         init: None,
         grids_m: Vec::new(),
+        fpfh_input: false,
         resume: args.resume,
         scans: Vec::new(),
         preset: PresetArg::Modelnet,

@@ -9,7 +9,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use clap::Args;
 use msreg_geometry::ports::{PairSource, TrainingPair};
-use msreg_model::ModelConfig;
+use msreg_model::{FpfhInput, ModelConfig};
 use msreg_model::trainer::{TrainConfig, TrainEvent, Trainer};
 use msreg_udge::presets::UdgeConfig;
 use msreg_udge::sources::{
@@ -33,6 +33,10 @@ pub struct TrainArgs {
     /// trained on; one grid per head.
     #[arg(long = "grids-m", num_args = 1..)]
     pub(crate) grids_m: Vec<f64>,
+    /// With `--init`: give the network rotation-invariant FPFH inputs at its fusion MLP
+    /// (docs/model.md), the new inputs' weights starting at zero.
+    #[arg(long, requires = "init")]
+    pub(crate) fpfh_input: bool,
     /// Continue the run saved in `--checkpoint`.
     #[arg(long)]
     pub(crate) resume: bool,
@@ -216,7 +220,11 @@ fn trainer(args: &TrainArgs) -> anyhow::Result<Trainer> {
         }
         (_, Some(init), false) => {
             let grids = (!args.grids_m.is_empty()).then(|| args.grids_m.clone());
-            Trainer::from_model_file(init, grids, config)?
+            if args.fpfh_input {
+                Trainer::adding_fpfh_input(init, grids, FpfhInput::default(), config)?
+            } else {
+                Trainer::from_model_file(init, grids, config)?
+            }
         }
         (Some(path), None, false) => Trainer::new(&ModelConfig::from_toml_file(path)?, config)?,
         (None, None, false) => anyhow::bail!("give --config FILE, --init MODEL or --resume"),

@@ -43,6 +43,10 @@ pub struct UdgeArgs {
     /// data (the transferred file keeps them).
     #[arg(long = "grids-m", num_args = 1.., conflicts_with = "resume")]
     grids_m: Vec<f64>,
+    /// Give the network rotation-invariant FPFH inputs at its fusion MLP (docs/model.md),
+    /// starting from `--model`'s weights with the new inputs' weights at zero.
+    #[arg(long, conflicts_with = "resume")]
+    fpfh_input: bool,
     /// The transferred model file.
     #[arg(long)]
     out: PathBuf,
@@ -100,6 +104,7 @@ pub(crate) fn run(args: &UdgeArgs) -> anyhow::Result<ExitCode> {
         config: None,
         init: (!args.resume).then(|| args.model.clone()),
         grids_m: args.grids_m.clone(),
+        fpfh_input: args.fpfh_input,
         resume: args.resume,
         scans,
         preset: args.preset,

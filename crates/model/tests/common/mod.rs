@@ -17,6 +17,7 @@ pub(crate) fn tiny_config() -> ModelConfig {
         shared_weights: true,
         width: 0.125,
         descriptor_dim: 32,
+        fpfh_input: None,
     }
 }
 
