@@ -136,3 +136,19 @@ fn register_knn_gives_the_estimator_more_matches_than_the_mutual_test() {
     assert_eq!(o.status.code(), Some(2));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn room_objects_and_the_laser_need_simulated_rooms() {
+    let dir = scratch("laser-without-rooms");
+    write_pair(&dir);
+    for extra in [&["--simulated-laser", "0.5"][..], &["--simulated-meshes", "m.off"]] {
+        let mut args =
+            vec!["udge", "--model", "m.safetensors", "--preset", "3dmatch", "--scans", "src.ply"];
+        args.extend_from_slice(&["--steps", "1", "--out", "out.safetensors"]);
+        args.extend_from_slice(extra);
+        let o = msreg(&dir, &args, &[]);
+        assert_ne!(o.status.code(), Some(0), "{extra:?}");
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(stderr.contains("give --simulated-rooms N too"), "{extra:?}: {stderr}");
+    }
+}

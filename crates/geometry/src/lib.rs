@@ -25,6 +25,7 @@ pub mod matcher;
 pub mod neighbors;
 pub mod normals;
 pub mod ports;
+pub mod raycast;
 pub mod synthetic;
 pub mod transform;
 pub mod voxel;

@@ -2,9 +2,13 @@
 //! known poses and no data download (the `demo`, tests and benchmarks).
 //!
 //! A scene is a room (the inside of an axis-aligned box: floor, ceiling, four walls) furnished
-//! with boxes rotated about the vertical axis and vertical cylinders. The sensor is a pinhole
-//! depth camera (camera frame: x right, y down, z forward) that casts one ray per pixel and
-//! keeps the nearest hit, with Gaussian range noise.
+//! with boxes rotated about the vertical axis, vertical cylinders and, optionally, triangle
+//! meshes placed on the floor ([`IndoorScene::place_meshes`]). Two sensors cast one ray per
+//! sample and keep the nearest hit, with Gaussian range noise: a pinhole depth camera
+//! (camera frame: x right, y down, z forward) and a spinning multi-beam laser scanner (sensor
+//! frame: x forward, z up), whose rings give the banded density of outdoor scans.
+
+use std::sync::Arc;
 
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng as _, SeedableRng as _};
@@ -13,6 +17,7 @@ use rayon::prelude::*;
 
 use crate::cloud::PointCloud;
 use crate::error::{Error, Result};
+use crate::raycast::MeshBvh;
 
 /// A box standing on the floor, rotated by `yaw_rad` about the vertical (z) axis.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -36,6 +41,27 @@ pub struct SceneCylinder {
     pub z_range_m: [f64; 2],
 }
 
+/// A triangle mesh placed in a scene: `world = pose · (scale · mesh)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneMesh {
+    /// The mesh in its own frame (shared between the scenes that place it).
+    pub mesh: Arc<MeshBvh>,
+    /// Uniform scale applied in the mesh's frame.
+    pub scale: f64,
+    /// Rotation and position in the world.
+    pub pose: Isometry3<f64>,
+}
+
+impl SceneMesh {
+    fn cast(&self, o: &Point3<f64>, d: &Vector3<f64>) -> Option<f64> {
+        // In the mesh's unscaled frame the ray keeps its direction and its length shrinks by
+        // the scale, so a hit at t there is a hit at t in the world's units too.
+        let local_o = self.pose.inverse_transform_point(o) / self.scale;
+        let local_d = self.pose.inverse_transform_vector(d) / self.scale;
+        self.mesh.cast(&Point3::from(local_o.coords), &local_d)
+    }
+}
+
 /// A furnished room, z up.
 #[derive(Debug, Clone, PartialEq)]
 pub struct IndoorScene {
@@ -45,6 +71,8 @@ pub struct IndoorScene {
     pub boxes: Vec<SceneBox>,
     /// Pillars and bins.
     pub cylinders: Vec<SceneCylinder>,
+    /// Objects (empty in [`IndoorScene::random`]; see [`IndoorScene::place_meshes`]).
+    pub meshes: Vec<SceneMesh>,
 }
 
 impl IndoorScene {
@@ -81,7 +109,72 @@ impl IndoorScene {
                 z_range_m: [0.0, rng.random_range(0.5..room.z)],
             })
             .collect();
-        Self { room_size_m: room, boxes, cylinders }
+        Self { room_size_m: room, boxes, cylinders, meshes: Vec::new() }
+    }
+
+    /// Adds `count` objects drawn from `library` (with replacement), each under a uniformly
+    /// random rotation, scaled so that its bounding box's diagonal is 0.3–1.2 m, standing on
+    /// the floor at least 0.5 m from the walls; all of it from `seed`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for an empty library with `count > 0`, or a mesh whose
+    /// bounding box has no extent.
+    pub fn place_meshes(
+        &mut self,
+        library: &[Arc<MeshBvh>],
+        count: usize,
+        seed: u64,
+    ) -> Result<()> {
+        if count == 0 {
+            return Ok(());
+        }
+        if library.is_empty() {
+            return Err(Error::InvalidParameter {
+                op: "IndoorScene::place_meshes",
+                name: "library",
+                value: "empty".into(),
+                reason: "needs at least one mesh to place",
+            });
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let room = self.room_size_m;
+        for _ in 0..count {
+            let mesh = Arc::clone(&library[rng.random_range(0..library.len())]);
+            let (lo, hi) = mesh.bounds();
+            let diagonal = (hi - lo).norm();
+            if !(diagonal.is_finite() && diagonal > 0.0) {
+                return Err(Error::InvalidParameter {
+                    op: "IndoorScene::place_meshes",
+                    name: "mesh",
+                    value: format!("bounding box {lo:?} – {hi:?}"),
+                    reason: "a placed mesh needs an extent",
+                });
+            }
+            let scale = rng.random_range(0.3..1.2) / diagonal;
+            let rotation = random_rotation(&mut rng);
+            let centre = Point3::from((lo.coords + hi.coords) / 2.0);
+            // The lowest point of the turned, scaled mesh: of its box's corners, a bound.
+            let lowest = (0..8)
+                .map(|i| {
+                    let corner = Point3::new(
+                        if i & 1 == 0 { lo.x } else { hi.x },
+                        if i & 2 == 0 { lo.y } else { hi.y },
+                        if i & 4 == 0 { lo.z } else { hi.z },
+                    );
+                    (rotation * ((corner - centre) * scale)).z
+                })
+                .fold(f64::INFINITY, f64::min);
+            let at = Vector3::new(
+                rng.random_range(0.5..room.x - 0.5),
+                rng.random_range(0.5..room.y - 0.5),
+                -lowest,
+            );
+            // world = R·(s·(p − c)) + at = R·(s·p) + (at − R·(s·c)).
+            let translation = at - rotation * (centre.coords * scale);
+            let pose = Isometry3::from_parts(Translation3::from(translation), rotation);
+            self.meshes.push(SceneMesh { mesh, scale, pose });
+        }
+        Ok(())
     }
 
     /// Distance along the unit ray `(origin, dir)` to the nearest surface, if any.
@@ -92,6 +185,9 @@ impl IndoorScene {
         }
         for c in &self.cylinders {
             best = nearer(best, cylinder_hit(c, origin, dir));
+        }
+        for m in &self.meshes {
+            best = nearer(best, m.cast(origin, dir));
         }
         best
     }
@@ -219,32 +315,115 @@ impl DepthCamera {
         }
         let f = f64::from(w) / 2.0 / (self.horizontal_fov_deg.to_radians() / 2.0).tan();
         let (cx, cy) = (f64::from(w) / 2.0, f64::from(h) / 2.0);
-        let origin = Point3::from(t_world_from_camera.translation.vector);
-        let points: Vec<Point3<f32>> = (0..h)
+        let pixel_ray = |u: u32, v: u32| {
+            Vector3::new((f64::from(u) + 0.5 - cx) / f, (f64::from(v) + 0.5 - cy) / f, 1.0)
+                .normalize()
+        };
+        let rays = SensorRays { rows: h, columns: w, direction: &pixel_ray };
+        rays.scan(scene, t_world_from_camera, self.max_range_m, self.range_noise_m, seed)
+    }
+}
+
+/// A spinning multi-beam laser scanner (a Velodyne-like LiDAR): `rings` beams at elevations
+/// evenly spread over `elevation_deg`, each sampled at `azimuth_steps` angles of a full turn.
+/// Sensor frame: x forward, y left, z up (the spin axis).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LaserScanner {
+    /// Beams.
+    pub rings: u32,
+    /// Lowest and highest beam elevation, degrees.
+    pub elevation_deg: [f64; 2],
+    /// Samples per turn.
+    pub azimuth_steps: u32,
+    /// Ranges beyond this are not measured, metres.
+    pub max_range_m: f64,
+    /// Standard deviation of the range noise, metres.
+    pub range_noise_m: f64,
+}
+
+impl LaserScanner {
+    /// A VLP-16-like sensor: 16 beams over ±15°, 0.2° azimuth steps, 100 m range, 1 cm noise.
+    pub fn vlp16_like() -> Self {
+        Self {
+            rings: 16,
+            elevation_deg: [-15.0, 15.0],
+            azimuth_steps: 1800,
+            max_range_m: 100.0,
+            range_noise_m: 0.01,
+        }
+    }
+
+    /// Scans `scene` from `t_world_from_sensor`; points are returned in the sensor frame.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for no ring or azimuth step, or elevations outside
+    /// (−90°, 90°) or decreasing; [`Error::TooFewPoints`] if nothing is in range.
+    pub fn scan(
+        &self,
+        scene: &IndoorScene,
+        t_world_from_sensor: &Isometry3<f64>,
+        seed: u64,
+    ) -> Result<PointCloud> {
+        let [lo, hi] = self.elevation_deg;
+        if self.rings == 0 || self.azimuth_steps == 0 || !(lo > -90.0 && lo <= hi && hi < 90.0) {
+            return Err(Error::InvalidParameter {
+                op: "LaserScanner::scan",
+                name: "rings / azimuth_steps / elevation_deg",
+                value: format!("{} / {} / {lo}..{hi}", self.rings, self.azimuth_steps),
+                reason: "needs a ring, an azimuth step and elevations within (-90, 90), lowest first",
+            });
+        }
+        let step_deg = if self.rings > 1 { (hi - lo) / f64::from(self.rings - 1) } else { 0.0 };
+        let beam_ray = |azimuth: u32, ring: u32| {
+            let elevation = (lo + step_deg * f64::from(ring)).to_radians();
+            let yaw = std::f64::consts::TAU * f64::from(azimuth) / f64::from(self.azimuth_steps);
+            Vector3::new(elevation.cos() * yaw.cos(), elevation.cos() * yaw.sin(), elevation.sin())
+        };
+        let rays =
+            SensorRays { rows: self.rings, columns: self.azimuth_steps, direction: &beam_ray };
+        rays.scan(scene, t_world_from_sensor, self.max_range_m, self.range_noise_m, seed)
+    }
+}
+
+/// A sensor's rays: `rows × columns` unit directions in the sensor frame.
+struct SensorRays<'a> {
+    rows: u32,
+    columns: u32,
+    direction: &'a (dyn Fn(u32, u32) -> Vector3<f64> + Sync),
+}
+
+impl SensorRays<'_> {
+    /// The nearest hit of every ray within `max_range_m`, with Gaussian range noise (one
+    /// seeded stream per row, so the result does not depend on the thread count), in the
+    /// sensor frame.
+    fn scan(
+        &self,
+        scene: &IndoorScene,
+        t_world_from_sensor: &Isometry3<f64>,
+        max_range_m: f64,
+        range_noise_m: f64,
+        seed: u64,
+    ) -> Result<PointCloud> {
+        let origin = Point3::from(t_world_from_sensor.translation.vector);
+        let points: Vec<Point3<f32>> = (0..self.rows)
             .into_par_iter()
-            .flat_map_iter(|v| {
-                let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (u64::from(v) << 32));
-                (0..w)
-                    .filter_map(|u| {
-                        let ray_cam = Vector3::new(
-                            (f64::from(u) + 0.5 - cx) / f,
-                            (f64::from(v) + 0.5 - cy) / f,
-                            1.0,
-                        )
-                        .normalize();
-                        let ray_world = t_world_from_camera.rotation * ray_cam;
-                        let t = scene.cast(&origin, &ray_world)?;
-                        if t > self.max_range_m {
+            .flat_map_iter(|row| {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (u64::from(row) << 32));
+                (0..self.columns)
+                    .filter_map(|column| {
+                        let ray = (self.direction)(column, row);
+                        let t = scene.cast(&origin, &(t_world_from_sensor.rotation * ray))?;
+                        if t > max_range_m {
                             return None;
                         }
-                        let noisy = t + self.range_noise_m * standard_normal(&mut rng);
-                        Some((ray_cam * noisy).cast::<f32>().into())
+                        let noisy = t + range_noise_m * standard_normal(&mut rng);
+                        Some((ray * noisy).cast::<f32>().into())
                     })
                     .collect::<Vec<_>>()
             })
             .collect();
         if points.is_empty() {
-            return Err(Error::TooFewPoints { op: "DepthCamera::scan", needed: 1, got: 0 });
+            return Err(Error::TooFewPoints { op: "sensor scan", needed: 1, got: 0 });
         }
         Ok(PointCloud::new(points))
     }
@@ -348,6 +527,7 @@ mod tests {
             room_size_m: Vector3::new(4.0, 4.0, 3.0),
             boxes: vec![],
             cylinders: vec![],
+            meshes: vec![],
         };
         let t = scene.cast(&Point3::new(1.0, 2.0, 1.0), &-Vector3::z()).unwrap();
         assert!((t - 1.0).abs() < 1e-12);
@@ -361,6 +541,73 @@ mod tests {
         };
         let t = with_box.cast(&Point3::new(1.0, 2.0, 0.5), &Vector3::x()).unwrap();
         assert!((t - 1.5).abs() < 1e-12);
+    }
+
+    /// A unit cube [0, 1]³ as a mesh.
+    fn cube_mesh() -> Arc<MeshBvh> {
+        let v: Vec<Point3<f64>> = (0..8)
+            .map(|i| Point3::new(f64::from(i & 1), f64::from((i >> 1) & 1), f64::from(i >> 2)))
+            .collect();
+        let faces =
+            [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]];
+        let t: Vec<[u32; 3]> =
+            faces.iter().flat_map(|f| [[f[0], f[1], f[2]], [f[0], f[2], f[3]]]).collect();
+        Arc::new(MeshBvh::new(&v, &t).unwrap())
+    }
+
+    #[test]
+    fn placed_meshes_stand_on_the_floor_and_are_seen() {
+        let mut scene = IndoorScene::random(4);
+        scene.boxes.clear();
+        scene.cylinders.clear();
+        scene.place_meshes(&[cube_mesh()], 3, 9).unwrap();
+        assert_eq!(scene.meshes.len(), 3);
+        for m in &scene.meshes {
+            let corners: Vec<Point3<f64>> = (0..8)
+                .map(|i| {
+                    let c =
+                        Point3::new(f64::from(i & 1), f64::from((i >> 1) & 1), f64::from(i >> 2));
+                    m.pose * (c * m.scale)
+                })
+                .collect();
+            // The box of the turned cube's corners rests on z = 0 (its lowest corner).
+            let lowest = corners.iter().map(|c| c.z).fold(f64::INFINITY, f64::min);
+            assert!(lowest.abs() < 1e-9, "lowest corner at {lowest}");
+            let diagonal = 3f64.sqrt() * m.scale;
+            assert!((0.3..1.2).contains(&diagonal), "{diagonal}");
+            // A ray cast down onto the placed cube's centre hits its top surface.
+            let centre = m.pose * (Point3::new(0.5, 0.5, 0.5) * m.scale);
+            let from = Point3::new(centre.x, centre.y, 2.5);
+            let t = scene.cast(&from, &-Vector3::z()).unwrap();
+            assert!(2.5 - t > centre.z, "hit at height {} below the centre {}", 2.5 - t, centre.z);
+        }
+        let mut again = IndoorScene::random(4);
+        again.boxes.clear();
+        again.cylinders.clear();
+        again.place_meshes(&[cube_mesh()], 3, 9).unwrap();
+        assert_eq!(again, scene);
+        assert!(scene.place_meshes(&[], 1, 0).is_err());
+    }
+
+    #[test]
+    fn the_laser_scans_rings_all_round() {
+        let scene = IndoorScene::random(2);
+        let laser = LaserScanner { azimuth_steps: 360, ..LaserScanner::vlp16_like() };
+        let centre = scene.room_size_m / 2.0;
+        let pose = Isometry3::translation(centre.x, centre.y, 1.2);
+        let cloud = laser.scan(&scene, &pose, 5).unwrap();
+        // Inside a closed room every beam hits something.
+        assert_eq!(cloud.len(), 16 * 360);
+        // Each point's elevation is one of the 16 beams' (up to the range noise).
+        let ring_step = 30.0 / 15.0;
+        for p in cloud.positions().iter().step_by(37) {
+            let elevation = (p.z / p.coords.norm()).asin().to_degrees() + 15.0;
+            let off = (elevation / ring_step - (elevation / ring_step).round()).abs() * ring_step;
+            assert!(off < 0.3, "{p:?} is {off}° off its ring");
+        }
+        assert_eq!(laser.scan(&scene, &pose, 5).unwrap(), cloud);
+        let bad = LaserScanner { elevation_deg: [10.0, -10.0], ..laser };
+        assert!(bad.scan(&scene, &pose, 5).is_err());
     }
 
     #[test]

@@ -6,11 +6,11 @@
 //! as the normals' signs do not depend on the frame, hence the consistent orientation
 //! (propagated over the surface, each part facing its centroid).
 
+use msreg_geometry::PointCloud;
 use msreg_geometry::fpfh::{FPFH_DIM, FpfhConfig, compute_fpfh};
 use msreg_geometry::neighbors::KdTree3;
 use msreg_geometry::normals::{NormalConfig, NormalOrientation, estimate_normals};
 use msreg_geometry::voxel::{VoxelMode, voxelize};
-use msreg_geometry::PointCloud;
 use nalgebra::Point3;
 
 use crate::config::FpfhInput;

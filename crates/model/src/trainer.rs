@@ -232,19 +232,16 @@ impl Trainer {
         };
         if let Some(input) = add_fpfh_input {
             if file.config.fpfh_input.is_some() {
-                return Err(Error::Config(format!(
-                    "{} already reads FPFH inputs",
-                    path.display()
-                )));
+                return Err(Error::Config(format!("{} already reads FPFH inputs", path.display())));
             }
             model_config.fpfh_input = Some(input);
-            let weight = file.tensors.get(FUSION_IN_WEIGHT).ok_or_else(|| {
-                Error::WeightsMismatch {
+            let weight =
+                file.tensors.get(FUSION_IN_WEIGHT).ok_or_else(|| Error::WeightsMismatch {
                     path: path.to_path_buf(),
                     detail: format!("tensor {FUSION_IN_WEIGHT} is missing"),
-                }
-            })?;
-            let zeros = Tensor::zeros((weight.dim(0)?, FPFH_INPUT_DIM), weight.dtype(), weight.device())?;
+                })?;
+            let zeros =
+                Tensor::zeros((weight.dim(0)?, FPFH_INPUT_DIM), weight.dtype(), weight.device())?;
             let widened = Tensor::cat(&[weight, &zeros], 1)?;
             file.tensors.insert(FUSION_IN_WEIGHT.to_owned(), widened);
         }

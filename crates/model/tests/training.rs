@@ -12,9 +12,9 @@ use std::sync::atomic::AtomicBool;
 
 use common::{moved_copy_pair, room_scan, tiny_config};
 use msreg_geometry::ports::{DescriptorExtractor, PairSource, TrainingPair};
-use msreg_model::{FpfhInput, MsSvConvExtractor};
 use msreg_model::trainer::{TrainConfig, TrainEvent, Trainer};
 use msreg_model::validation::{MatchTest, inlier_ratio};
+use msreg_model::{FpfhInput, MsSvConvExtractor};
 
 /// The same pair every time.
 struct OnePair(TrainingPair);
@@ -177,8 +177,12 @@ fn adding_fpfh_input_keeps_the_parent_descriptors_then_learns_to_use_them() {
     assert_eq!(child.model().config().fpfh_input, Some(input));
     // The new columns start at zero: the child describes as its parent does.
     let start = child.extractor().describe(&cloud).unwrap();
-    let max_diff =
-        before.as_slice().iter().zip(start.as_slice()).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+    let max_diff = before
+        .as_slice()
+        .iter()
+        .zip(start.as_slice())
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
     assert!(max_diff < 1e-5, "descriptors moved by {max_diff} before any step");
     // Training moves them: the FPFH inputs now change the descriptors.
     child.run(&OnePair(pair), &[], None, &AtomicBool::new(false), &mut |_| {}).unwrap();
@@ -200,7 +204,13 @@ fn fusion_fpfh_columns(trainer: &Trainer) -> f32 {
     let data = trainer.varmap().data().lock().unwrap();
     let w = data["fusion.0.linear.weight"].as_tensor();
     let cols = w.dim(1).unwrap();
-    let fpfh = w.narrow(1, cols - msreg_model::fpfh_input::FPFH_INPUT_DIM, msreg_model::fpfh_input::FPFH_INPUT_DIM).unwrap();
+    let fpfh = w
+        .narrow(
+            1,
+            cols - msreg_model::fpfh_input::FPFH_INPUT_DIM,
+            msreg_model::fpfh_input::FPFH_INPUT_DIM,
+        )
+        .unwrap();
     fpfh.abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap()
 }
 

@@ -9,12 +9,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use clap::Args;
 use msreg_geometry::ports::{PairSource, TrainingPair};
-use msreg_model::{FpfhInput, ModelConfig};
 use msreg_model::trainer::{TrainConfig, TrainEvent, Trainer};
+use msreg_model::{FpfhInput, ModelConfig};
 use msreg_udge::presets::UdgeConfig;
 use msreg_udge::sources::{
     Concat, ScanOptions, SensorPosition, ShapeOptions, SimulatedOptions, SimulatedScans,
-    SupervisedConfig, SyntheticShapes, UnlabelledScans,
+    SupervisedConfig, SyntheticShapes, UnlabelledScans, load_meshes,
 };
 
 use super::PresetArg;
@@ -56,6 +56,14 @@ pub struct TrainArgs {
     /// configs/udge/3dmatch-supervised.toml), trained on before the scans' pairs.
     #[arg(long, default_value_t = 0)]
     pub(crate) simulated_rooms: usize,
+    /// With `--simulated-rooms`: mesh files (OFF, OBJ, PLY) placed in the rooms as objects,
+    /// 4 per room, e.g. the training side's `../shared/data/meshes/modelnet/*.off`.
+    #[arg(long, num_args = 1..)]
+    pub(crate) simulated_meshes: Vec<PathBuf>,
+    /// With `--simulated-rooms`: the fraction of room pairs seen by a simulated 16-beam
+    /// laser scanner instead of the depth camera.
+    #[arg(long, default_value_t = 0.0)]
+    pub(crate) simulated_laser: f64,
     /// Procedural shapes (with `--preset modelnet` and no `--scans`).
     #[arg(long, default_value_t = 500)]
     pub(crate) shapes: usize,
@@ -124,6 +132,12 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         args.simulated_rooms == 0 || !args.scans.is_empty(),
         "--simulated-rooms adds rooms to the pairs of --scans: give --scans too"
     );
+    anyhow::ensure!(
+        args.simulated_rooms > 0
+            || (args.simulated_meshes.is_empty() && args.simulated_laser == 0.0),
+        "--simulated-meshes and --simulated-laser furnish and scan the simulated rooms: give \
+         --simulated-rooms N too"
+    );
     if args.scans.is_empty() {
         let options = ShapeOptions {
             points_per_shape: 10_000,
@@ -149,10 +163,23 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         if args.simulated_rooms == 0 {
             return train_on(&source, args, data, &pairs);
         }
-        let rooms = SimulatedOptions::kinect(args.simulated_rooms, args.seed);
+        let rooms = SimulatedOptions {
+            meshes: load_meshes(&args.simulated_meshes)?,
+            laser_fraction: args.simulated_laser,
+            ..SimulatedOptions::kinect(args.simulated_rooms, args.seed)
+        };
         data.insert(0, format!("{} simulated rooms (seed {})", args.simulated_rooms, args.seed));
+        data.extend(args.simulated_meshes.iter().map(|m| m.display().to_string()));
         let simulated = SimulatedScans::new(SupervisedConfig::three_dmatch()?, rooms)?;
-        let pairs = format!("{pairs} + simulated-rooms");
+        // What the rooms hold is part of the pair generation a resumed run must repeat; a
+        // run without objects or laser keeps the name it had before they existed.
+        let mut pairs = format!("{pairs} + simulated-rooms");
+        if !args.simulated_meshes.is_empty() {
+            pairs.push_str(&format!(" with {} meshes", args.simulated_meshes.len()));
+        }
+        if args.simulated_laser > 0.0 {
+            pairs.push_str(&format!(" + laser {}", args.simulated_laser));
+        }
         train_on(&Concat { first: simulated, second: source }, args, data, &pairs)
     }
 }

@@ -85,6 +85,13 @@ pub struct UdgeArgs {
     /// exact positives, trained on beside the scans.
     #[arg(long, default_value_t = 0)]
     simulated_rooms: usize,
+    /// With `--simulated-rooms`: mesh files placed in the rooms as objects, 4 per room.
+    #[arg(long, num_args = 1..)]
+    simulated_meshes: Vec<PathBuf>,
+    /// With `--simulated-rooms`: the fraction of room pairs seen by a simulated 16-beam
+    /// laser scanner instead of the depth camera.
+    #[arg(long, default_value_t = 0.0)]
+    simulated_laser: f64,
     /// A time budget, minutes: stop at the first step after it and write the model (the
     /// checkpoint resumes the run).
     #[arg(long)]
@@ -111,6 +118,8 @@ pub(crate) fn run(args: &UdgeArgs) -> anyhow::Result<ExitCode> {
         pairs_config: args.pairs_config.clone(),
         shapes: 0,
         simulated_rooms: args.simulated_rooms,
+        simulated_meshes: args.simulated_meshes.clone(),
+        simulated_laser: args.simulated_laser,
         steps: args.steps,
         batch: args.batch,
         lr: args.lr,

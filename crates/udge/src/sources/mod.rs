@@ -17,7 +17,7 @@ use rand::SeedableRng as _;
 use rand_chacha::ChaCha8Rng;
 
 pub use procedural::procedural_shape;
-pub use simulated::{SimulatedOptions, SimulatedScans};
+pub use simulated::{SimulatedOptions, SimulatedScans, load_meshes};
 pub use supervised::{SupervisedConfig, SupervisedPairs, SupervisedSample};
 pub use synthetic::{ModelNetClasses, ModelNetSplit, ShapeKind, ShapeOptions, SyntheticShapes};
 pub use unlabelled::{ScanOptions, SensorPosition, UnlabelledScans};

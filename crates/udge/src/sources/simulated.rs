@@ -1,5 +1,6 @@
-//! Supervised pairs from simulated scans (issue #20): two views of a procedural room by the
-//! simulated depth camera (`msreg_geometry::synthetic`), from viewpoints drawn per pair, so
+//! Supervised pairs from simulated scans (issue #20): two views of a procedural room —
+//! optionally furnished with mesh objects — by the simulated depth camera or laser scanner
+//! (`msreg_geometry::synthetic`), from viewpoints drawn per pair, so
 //! that the pairs hold what UDGE crops of one scan do not — two sensors' sampling of one
 //! surface, partial views, occlusion, density falling with range and incidence, range
 //! noise — with positives exact under the known relative pose.
@@ -7,9 +8,12 @@
 //! Pair `index` is always room `scene_seed + index`; its viewpoints, sensor noise and
 //! augmentation come from the pair's seed, so each epoch sees the room from new places.
 
+use std::sync::Arc;
+
 use msreg_geometry::ports::{PairSource, TrainingPair};
-use msreg_geometry::synthetic::{DepthCamera, IndoorScene, look_at};
-use nalgebra::{Isometry3, Point3, Vector3};
+use msreg_geometry::raycast::MeshBvh;
+use msreg_geometry::synthetic::{DepthCamera, IndoorScene, LaserScanner, look_at};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng as _;
 use rand_chacha::ChaCha8Rng;
 
@@ -20,14 +24,26 @@ use crate::tracked::TrackedCloud;
 use crate::transforms::{Compose, GridSampling, Transform as _};
 
 /// What [`SimulatedScans`] scans and from where.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct SimulatedOptions {
     /// Distinct rooms (the source's length).
     pub scenes: usize,
-    /// Room `i` is `IndoorScene::random(scene_seed + i)`.
+    /// Room `i` is `IndoorScene::random(scene_seed + i)`, with its objects placed from the
+    /// same seed.
     pub scene_seed: u64,
-    /// The sensor of both views.
+    /// The sensor of both views of a camera pair.
     pub camera: DepthCamera,
+    /// The sensor of both views of a laser pair, mounted level at the camera's viewpoint
+    /// and facing where the camera would look.
+    pub laser: LaserScanner,
+    /// The fraction of pairs (drawn per pair) seen by the laser instead of the camera; 0
+    /// draws nothing, so the camera pairs are those of a source without a laser.
+    pub laser_fraction: f64,
+    /// Objects to furnish the rooms with (`IndoorScene::place_meshes`), e.g. the meshes of
+    /// `../shared/data/meshes`; none keeps the procedural furniture only.
+    pub meshes: Vec<Arc<MeshBvh>>,
+    /// Objects per room, when `meshes` is not empty.
+    pub meshes_per_room: usize,
     /// Largest distance between the two viewpoints, metres.
     pub max_baseline_m: f64,
     /// Views drawn per pair before a pair that overlaps too little is an error.
@@ -41,11 +57,35 @@ impl SimulatedOptions {
             scenes,
             scene_seed,
             camera: DepthCamera::kinect_like(),
+            laser: LaserScanner::vlp16_like(),
+            laser_fraction: 0.0,
+            meshes: Vec::new(),
+            meshes_per_room: 4,
             max_baseline_m: 1.5,
             max_attempts: 20,
         }
     }
 }
+
+/// Reads mesh files (OFF, OBJ, PLY, optionally `.gz`) and prepares each for ray casting, for
+/// [`SimulatedOptions::meshes`].
+///
+/// # Errors
+/// [`Error::File`] for a file that cannot be read as a mesh, [`Error::Geometry`] for a
+/// mesh without triangles.
+pub fn load_meshes(paths: &[std::path::PathBuf]) -> Result<Vec<Arc<MeshBvh>>> {
+    paths
+        .iter()
+        .map(|path| {
+            let mesh = msreg_io::read_mesh(path)?;
+            let vertices: Vec<Point3<f64>> = mesh.vertices().iter().map(|v| v.cast()).collect();
+            Ok(Arc::new(MeshBvh::new(&vertices, mesh.triangles())?))
+        })
+        .collect()
+}
+
+/// Salt of the seed that places a room's objects, so that they do not repeat its furniture.
+const MESH_PLACEMENT_SALT: u64 = 0x6d65_7368;
 
 /// Pairs of simulated depth scans with exact positives, behind [`PairSource`].
 #[derive(Debug)]
@@ -74,6 +114,9 @@ impl SimulatedScans {
         }
         if options.max_attempts == 0 {
             return Err(invalid("max_attempts", 0, "must be at least 1"));
+        }
+        if !(0.0..=1.0).contains(&options.laser_fraction) {
+            return Err(invalid("laser_fraction", options.laser_fraction, "must be in [0, 1]"));
         }
         Ok(Self { config, options, pre_grid, augment })
     }
@@ -120,14 +163,28 @@ impl SimulatedScans {
     /// overlaps more than the configuration's minimum; scan and transform errors.
     pub fn sample(&self, index: usize, seed: u64) -> Result<TrainingPair> {
         check_index(index, self.options.scenes)?;
-        let scene = IndoorScene::random(self.options.scene_seed.wrapping_add(index as u64));
+        let room_seed = self.options.scene_seed.wrapping_add(index as u64);
+        let mut scene = IndoorScene::random(room_seed);
+        if !self.options.meshes.is_empty() {
+            let placement = room_seed ^ MESH_PLACEMENT_SALT;
+            scene.place_meshes(&self.options.meshes, self.options.meshes_per_room, placement)?;
+        }
         let mut rng = pair_rng(seed, index);
+        let by_laser =
+            self.options.laser_fraction > 0.0 && rng.random_bool(self.options.laser_fraction);
         let mut best_overlap = 0.0f64;
         for _ in 0..self.options.max_attempts {
-            let (t_world_from_a, t_world_from_b) = self.views(&scene, &mut rng);
+            let (mut t_world_from_a, mut t_world_from_b) = self.views(&scene, &mut rng);
+            if by_laser {
+                (t_world_from_a, t_world_from_b) = (level(&t_world_from_a), level(&t_world_from_b));
+            }
             let noise_seed: u64 = rng.random();
             let scan = |t: &Isometry3<f64>, salt: u64| -> Result<TrackedCloud> {
-                let cloud = self.options.camera.scan(&scene, t, noise_seed ^ salt)?;
+                let cloud = if by_laser {
+                    self.options.laser.scan(&scene, t, noise_seed ^ salt)?
+                } else {
+                    self.options.camera.scan(&scene, t, noise_seed ^ salt)?
+                };
                 let cloud = TrackedCloud::new(cloud)?;
                 let gridded = match &self.pre_grid {
                     Some(g) => g.apply(cloud, &mut rng_for_grid())?,
@@ -169,6 +226,17 @@ impl SimulatedScans {
             min: self.config.min_overlap_ratio,
         })
     }
+}
+
+/// The laser's pose at a camera's viewpoint: level (spin axis vertical), x along the
+/// camera's heading.
+fn level(t_world_from_camera: &Isometry3<f64>) -> Isometry3<f64> {
+    let forward = t_world_from_camera.rotation * Vector3::z();
+    let yaw = forward.y.atan2(forward.x);
+    Isometry3::from_parts(
+        Translation3::from(t_world_from_camera.translation.vector),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+    )
 }
 
 /// The pre-grid's RNG: mean mode draws nothing, and a fixed stream keeps the grid
@@ -236,6 +304,71 @@ mod tests {
                 .count();
             assert!(coincide * 100 < moved.len(), "{coincide} of {} coincide", moved.len());
         }
+    }
+
+    /// A unit cube as a mesh.
+    fn cube() -> Arc<MeshBvh> {
+        let v: Vec<Point3<f64>> = (0..8)
+            .map(|i| Point3::new(f64::from(i & 1), f64::from((i >> 1) & 1), f64::from(i >> 2)))
+            .collect();
+        let faces =
+            [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]];
+        let t: Vec<[u32; 3]> =
+            faces.iter().flat_map(|f| [[f[0], f[1], f[2]], [f[0], f[2], f[3]]]).collect();
+        Arc::new(MeshBvh::new(&v, &t).unwrap())
+    }
+
+    #[test]
+    fn laser_pairs_of_furnished_rooms_have_exact_positives() {
+        let mut options = small_camera(2);
+        options.laser.azimuth_steps = 600;
+        options.laser_fraction = 1.0;
+        options.meshes = vec![cube()];
+        options.meshes_per_room = 6;
+        let source = SimulatedScans::new(rigid_config(), options.clone()).unwrap();
+        let pair = source.pair(0, 3).unwrap();
+        let t = pair.t_tgt_from_src.unwrap();
+        assert!(pair.positives.len() > 200, "{} positives", pair.positives.len());
+        let max_m = f64::from(source.config.max_dist_overlap_m);
+        for c in &pair.positives {
+            let d = (t * pair.src.position_f64(c.src as usize)
+                - pair.tgt.position_f64(c.tgt as usize))
+            .norm();
+            assert!(d <= max_m + 1e-4, "positive {c:?} is {d} m apart");
+        }
+        // A laser pair is not a camera pair: the same room and seed seen by the camera.
+        let camera_only = SimulatedScans::new(
+            rigid_config(),
+            SimulatedOptions { laser_fraction: 0.0, ..options.clone() },
+        )
+        .unwrap();
+        assert_ne!(camera_only.pair(0, 3).unwrap().src, pair.src);
+        // Objects change what is seen.
+        let bare = SimulatedScans::new(
+            rigid_config(),
+            SimulatedOptions { meshes: vec![], ..options.clone() },
+        )
+        .unwrap();
+        assert_ne!(bare.pair(0, 3).unwrap().src, pair.src);
+        assert!(
+            SimulatedScans::new(
+                rigid_config(),
+                SimulatedOptions { laser_fraction: 1.5, ..options }
+            )
+            .is_err()
+        );
+    }
+
+    #[test]
+    fn without_laser_pairs_the_laser_settings_change_nothing() {
+        let options = small_camera(1);
+        let other_laser = SimulatedOptions {
+            laser: LaserScanner { rings: 4, ..options.laser },
+            ..options.clone()
+        };
+        let a = SimulatedScans::new(rigid_config(), options).unwrap().pair(0, 4).unwrap();
+        let b = SimulatedScans::new(rigid_config(), other_laser).unwrap().pair(0, 4).unwrap();
+        assert_eq!(a, b);
     }
 
     #[test]
