@@ -113,20 +113,31 @@ impl IndoorScene {
     }
 
     /// Adds `count` objects drawn from `library` (with replacement), each under a uniformly
-    /// random rotation, scaled so that its bounding box's diagonal is 0.3–1.2 m, standing on
-    /// the floor at least 0.5 m from the walls; all of it from `seed`.
+    /// random rotation, scaled so that its bounding box's diagonal is drawn from
+    /// `diagonal_m`, standing on the floor at least 0.5 m from the walls; all of it from
+    /// `seed`.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`] for an empty library with `count > 0`, or a mesh whose
-    /// bounding box has no extent.
+    /// [`Error::InvalidParameter`] for an empty library with `count > 0`, a size range that
+    /// is empty or not positive, or a mesh whose bounding box has no extent.
     pub fn place_meshes(
         &mut self,
         library: &[Arc<MeshBvh>],
         count: usize,
+        diagonal_m: std::ops::Range<f64>,
         seed: u64,
     ) -> Result<()> {
         if count == 0 {
             return Ok(());
+        }
+        let sizes_ok = diagonal_m.start > 0.0 && diagonal_m.start < diagonal_m.end;
+        if !(sizes_ok && diagonal_m.end.is_finite()) {
+            return Err(Error::InvalidParameter {
+                op: "IndoorScene::place_meshes",
+                name: "diagonal_m",
+                value: format!("{diagonal_m:?}"),
+                reason: "must be a non-empty range of positive lengths",
+            });
         }
         if library.is_empty() {
             return Err(Error::InvalidParameter {
@@ -150,7 +161,7 @@ impl IndoorScene {
                     reason: "a placed mesh needs an extent",
                 });
             }
-            let scale = rng.random_range(0.3..1.2) / diagonal;
+            let scale = rng.random_range(diagonal_m.clone()) / diagonal;
             let rotation = random_rotation(&mut rng);
             let centre = Point3::from((lo.coords + hi.coords) / 2.0);
             // The lowest point of the turned, scaled mesh: of its box's corners, a bound.
@@ -560,7 +571,7 @@ mod tests {
         let mut scene = IndoorScene::random(4);
         scene.boxes.clear();
         scene.cylinders.clear();
-        scene.place_meshes(&[cube_mesh()], 3, 9).unwrap();
+        scene.place_meshes(&[cube_mesh()], 3, 0.3..1.2, 9).unwrap();
         assert_eq!(scene.meshes.len(), 3);
         for m in &scene.meshes {
             let corners: Vec<Point3<f64>> = (0..8)
@@ -584,9 +595,10 @@ mod tests {
         let mut again = IndoorScene::random(4);
         again.boxes.clear();
         again.cylinders.clear();
-        again.place_meshes(&[cube_mesh()], 3, 9).unwrap();
+        again.place_meshes(&[cube_mesh()], 3, 0.3..1.2, 9).unwrap();
         assert_eq!(again, scene);
-        assert!(scene.place_meshes(&[], 1, 0).is_err());
+        assert!(scene.place_meshes(&[], 1, 0.3..1.2, 0).is_err());
+        assert!(scene.place_meshes(&[cube_mesh()], 1, 1.2..0.3, 0).is_err());
     }
 
     #[test]

@@ -44,6 +44,10 @@ pub struct SimulatedOptions {
     pub meshes: Vec<Arc<MeshBvh>>,
     /// Objects per room, when `meshes` is not empty.
     pub meshes_per_room: usize,
+    /// Range of the objects' sizes (bounding-box diagonal), metres. Up to a few metres: the
+    /// network sees sizes in grid cells, so a 2 m object at a 4 cm grid is what a 10 cm
+    /// object is at a 2 mm grid (the bunny's).
+    pub mesh_diagonal_m: [f64; 2],
     /// Largest distance between the two viewpoints, metres.
     pub max_baseline_m: f64,
     /// Views drawn per pair before a pair that overlaps too little is an error.
@@ -61,6 +65,7 @@ impl SimulatedOptions {
             laser_fraction: 0.0,
             meshes: Vec::new(),
             meshes_per_room: 4,
+            mesh_diagonal_m: [0.4, 2.5],
             max_baseline_m: 1.5,
             max_attempts: 20,
         }
@@ -167,7 +172,9 @@ impl SimulatedScans {
         let mut scene = IndoorScene::random(room_seed);
         if !self.options.meshes.is_empty() {
             let placement = room_seed ^ MESH_PLACEMENT_SALT;
-            scene.place_meshes(&self.options.meshes, self.options.meshes_per_room, placement)?;
+            let [lo, hi] = self.options.mesh_diagonal_m;
+            let count = self.options.meshes_per_room;
+            scene.place_meshes(&self.options.meshes, count, lo..hi, placement)?;
         }
         let mut rng = pair_rng(seed, index);
         let by_laser =
