@@ -102,6 +102,15 @@ pub enum Error {
         /// `min_overlap_ratio`.
         min: f64,
     },
+    /// A scan's pairs could not be made (the file named, as a folder of scans may hold a
+    /// file that reads as a tiny cloud, e.g. a pose matrix in a `.txt`).
+    #[error("scan {path}: {source}")]
+    Scan {
+        /// The scan file.
+        path: PathBuf,
+        /// Why.
+        source: Box<Error>,
+    },
     /// A pair source failed inside the loader.
     #[error("pair {index} (epoch {epoch}): {source}")]
     Source {

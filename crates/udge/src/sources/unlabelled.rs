@@ -130,10 +130,14 @@ impl UnlabelledScans {
     /// Pair `index` under `seed` with its provenance (the traces the tests check).
     ///
     /// # Errors
-    /// As [`UnlabelledScans::base`] and [`PairSynthesizer::synthesize`].
+    /// As [`UnlabelledScans::base`]; [`PairSynthesizer::synthesize`]'s, as [`Error::Scan`]
+    /// naming the file.
     pub fn synthesize(&self, index: usize, seed: u64) -> Result<SynthesizedPair> {
         let base = self.base(index)?;
-        self.synth.synthesize(&base, &mut pair_rng(seed, index))
+        self.synth.synthesize(&base, &mut pair_rng(seed, index)).map_err(|source| Error::Scan {
+            path: self.files[index].clone(),
+            source: Box::new(source),
+        })
     }
 }
 

@@ -114,3 +114,19 @@ fn bad_config_values_are_rejected_with_the_field() {
     let err = PairSynthesizer::new(config).unwrap_err();
     assert!(err.to_string().contains("augment[5]"), "{err}");
 }
+
+#[test]
+fn a_scan_that_makes_no_pair_is_named_in_the_error() {
+    // A folder beside its pose file: the 4 × 4 matrix reads as a 4-point XYZ cloud, from
+    // which no pair can be cut; the error says which file it was.
+    let dir = temp_dir("pose-beside-scan");
+    write_ply(&dir.join("scan.ply"), &grid_cloud(60, 0.02)).unwrap();
+    std::fs::write(dir.join("T_pose.txt"), "1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n").unwrap();
+    let src =
+        UnlabelledScans::from_dir(&dir, UdgeConfig::preset(Preset::ModelNet).unwrap(), OPTIONS)
+            .unwrap();
+    let err = src.pair(0, 1).unwrap_err();
+    assert!(matches!(&err, Error::Scan { path, .. } if path.ends_with("T_pose.txt")), "{err}");
+    assert!(err.to_string().contains("T_pose.txt"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
