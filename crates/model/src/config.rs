@@ -53,6 +53,18 @@ pub struct FpfhInput {
     /// Feature radius, in FPFH voxels.
     #[serde(default = "default_feature_radius_voxels")]
     pub feature_radius_voxels: f64,
+    /// Also carry the histogram past the network: the descriptor is
+    /// `normalize(S(h) + h·Δᵀ + g · normalize(fusion))`, with `S(h)` the input's first
+    /// `descriptor_dim` bins and `Δ`, `g` learned from zero, so a network given this input
+    /// starts by describing with the histogram itself and learns what the multi-scale
+    /// context adds (a ReZero gate on the learned branch).
+    #[serde(default)]
+    pub skip: bool,
+    /// Give each point the inverse-distance blend of its 4 nearest FPFH voxels' rows
+    /// (renormalised) instead of its own voxel's, so that neighbours within one voxel do
+    /// not share one input (ties that the contrastive loss's hardest negatives fall on).
+    #[serde(default)]
+    pub interpolate: bool,
 }
 
 impl Default for FpfhInput {
@@ -61,6 +73,8 @@ impl Default for FpfhInput {
             grid_factor: default_fpfh_grid_factor(),
             normal_radius_voxels: default_normal_radius_voxels(),
             feature_radius_voxels: default_feature_radius_voxels(),
+            skip: false,
+            interpolate: false,
         }
     }
 }

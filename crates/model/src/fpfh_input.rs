@@ -8,10 +8,11 @@
 
 use msreg_geometry::PointCloud;
 use msreg_geometry::fpfh::{FPFH_DIM, FpfhConfig, compute_fpfh};
-use msreg_geometry::neighbors::KdTree3;
+use msreg_geometry::neighbors::{KdTree3, Neighbor};
 use msreg_geometry::normals::{NormalConfig, NormalOrientation, estimate_normals};
 use msreg_geometry::voxel::{VoxelMode, voxelize};
 use nalgebra::Point3;
+use rayon::prelude::*;
 
 use crate::config::FpfhInput;
 use crate::error::{Error, Result};
@@ -23,10 +24,13 @@ const ORIENTATION_NEIGHBORS: usize = 10;
 /// Neighbourhood cap of the normals and of FPFH (the classical recipe's).
 const NORMAL_NEIGHBORS: usize = 30;
 const FPFH_NEIGHBORS: usize = 100;
+/// FPFH voxels blended per point with [`FpfhInput::interpolate`].
+const BLEND_NEIGHBORS: usize = 4;
 
 /// The FPFH input of every point of `points`: `points.len() × FPFH_INPUT_DIM` values, row
 /// major, each row the histogram of the point's FPFH voxel (`input.grid_factor ×
-/// finest_grid_m`) mapped to the unit sphere by the Hellinger map (square roots of the bins,
+/// finest_grid_m`; with `input.interpolate`, the blend of its 4 nearest voxels') mapped to
+/// the unit sphere by the Hellinger map (square roots of the bins,
 /// then L2-normalised), under which Euclidean distance compares histograms well. A voxel
 /// without neighbours has a zero row.
 ///
@@ -64,7 +68,35 @@ pub fn fpfh_input_rows(
     let histograms = compute_fpfh(&coarse.with_normals(normals)?, &fpfh_config)?;
     let voxel_rows: Vec<[f32; FPFH_INPUT_DIM]> =
         (0..histograms.len()).map(|v| hellinger(histograms.row(v))).collect();
-    Ok(voxelized.point_to_voxel.iter().flat_map(|&v| voxel_rows[v as usize]).collect())
+    if !input.interpolate {
+        return Ok(voxelized.point_to_voxel.iter().flat_map(|&v| voxel_rows[v as usize]).collect());
+    }
+    Ok(points
+        .par_iter()
+        .flat_map_iter(|p| blend(&tree.nearest_k(p, BLEND_NEIGHBORS), &voxel_rows, voxel_m))
+        .collect())
+}
+
+/// The inverse-distance blend of `neighbors`' rows, unit length (zero stays zero).
+fn blend(
+    neighbors: &[Neighbor],
+    rows: &[[f32; FPFH_INPUT_DIM]],
+    voxel_m: f32,
+) -> [f32; FPFH_INPUT_DIM] {
+    let mut out = [0f32; FPFH_INPUT_DIM];
+    // The softening length keeps a point on a voxel centre from taking that row alone.
+    let soft = 0.1 * voxel_m;
+    for n in neighbors {
+        let w = 1.0 / (n.distance_sq.sqrt() + soft);
+        for (o, r) in out.iter_mut().zip(&rows[n.index as usize]) {
+            *o += w * r;
+        }
+    }
+    let norm = out.iter().map(|v| v * v).sum::<f32>().sqrt();
+    if norm > 0.0 {
+        out.iter_mut().for_each(|v| *v /= norm);
+    }
+    out
 }
 
 /// Square roots of the (non-negative) bins, scaled to unit length; zero stays zero.
@@ -142,6 +174,35 @@ mod tests {
         let same = mean_dist(&a, &b);
         let other = mean_dist(&a, &shifted);
         assert!(same < 0.5 * other, "same point {same}, other point {other}");
+    }
+
+    #[test]
+    fn interpolated_rows_are_unit_and_tell_neighbours_apart() {
+        let pts = corner();
+        let shared = fpfh_input_rows(&pts, 0.01, &FpfhInput::default()).unwrap();
+        let input = FpfhInput { interpolate: true, ..FpfhInput::default() };
+        let blended = fpfh_input_rows(&pts, 0.01, &input).unwrap();
+        assert_eq!(blended.len(), shared.len());
+        let distinct = |rows: &[f32]| {
+            let mut seen: Vec<Vec<u32>> = rows
+                .chunks(FPFH_INPUT_DIM)
+                .map(|r| r.iter().map(|v| v.to_bits()).collect())
+                .collect();
+            seen.sort();
+            seen.dedup();
+            seen.len()
+        };
+        // One row per 2 cm voxel before; nearly one per point after.
+        assert!(
+            distinct(&blended) > 2 * distinct(&shared),
+            "{} vs {}",
+            distinct(&blended),
+            distinct(&shared)
+        );
+        for row in blended.chunks(FPFH_INPUT_DIM) {
+            let norm = row.iter().map(|v| v * v).sum::<f32>().sqrt();
+            assert!((norm - 1.0).abs() < 1e-5 || norm == 0.0, "{norm}");
+        }
     }
 
     #[test]

@@ -62,17 +62,50 @@ struct Head {
     post_mlp: MlpBlock,
 }
 
+/// The learned correction of the FPFH skip ([`crate::config::FpfhInput::skip`]): `delta`
+/// (`descriptor_dim × FPFH_INPUT_DIM`) and the gate of the learned branch, both zero at
+/// initialisation.
+#[derive(Debug, Clone)]
+struct FpfhSkip {
+    delta: Tensor,
+    gate: Tensor,
+}
+
+impl FpfhSkip {
+    fn new(dim: usize, vb: VarBuilder<'_>) -> Result<Self> {
+        let zero = Init::Const(0.0);
+        Ok(Self {
+            delta: vb.get_with_hints((dim, FPFH_INPUT_DIM), "delta", zero)?,
+            gate: vb.get_with_hints(1, "gate", zero)?,
+        })
+    }
+
+    /// `normalize(S(h) + h·Δᵀ + g · learned)` for histogram rows `h` and unit rows `learned`.
+    fn forward(&self, histograms: &Tensor, learned: &Tensor) -> Result<Tensor> {
+        let dim = learned.dim(1)?;
+        let kept = dim.min(FPFH_INPUT_DIM);
+        let mut skip = histograms.narrow(1, 0, kept)?;
+        if kept < dim {
+            skip = skip.pad_with_zeros(1, 0, dim - kept)?;
+        }
+        let corrected = (skip + histograms.matmul(&self.delta.t()?)?)?;
+        l2_normalize(&(corrected + learned.broadcast_mul(&self.gate)?)?)
+    }
+}
+
 /// The MS-SVConv descriptor network.
 ///
 /// Parameter names (what a weight file holds): `heads.{h}.unet.…`, `heads.{h}.post_mlp.…`
 /// (one head `h = 0` with shared weights, one per grid otherwise) and `fusion.{0,1}.…`.
 /// With [`ModelConfig::fpfh_input`] the first fusion block also reads each point's FPFH
-/// input, its weight's last [`FPFH_INPUT_DIM`] columns.
+/// input, its weight's last [`FPFH_INPUT_DIM`] columns; with its `skip`, `fpfh_skip.delta`
+/// and `fpfh_skip.gate` carry the histogram to the output.
 #[derive(Debug, Clone)]
 pub struct MsSvConv {
     config: ModelConfig,
     heads: Vec<Head>,
     fusion: [MlpBlock; 2],
+    fpfh_skip: Option<FpfhSkip>,
     device: Device,
 }
 
@@ -101,7 +134,11 @@ impl MsSvConv {
             MlpBlock::new(Self::fusion_inputs(config), dim, false, 0.05, vf.pp("0"))?,
             MlpBlock::new(dim, dim, false, 0.05, vf.pp("1"))?,
         ];
-        Ok(Self { config: config.clone(), heads, fusion, device: vb.device().clone() })
+        let fpfh_skip = match &config.fpfh_input {
+            Some(input) if input.skip => Some(FpfhSkip::new(dim, vb.pp("fpfh_skip"))?),
+            _ => None,
+        };
+        Ok(Self { config: config.clone(), heads, fusion, fpfh_skip, device: vb.device().clone() })
     }
 
     /// Columns the first fusion block reads: every head's descriptor, then the FPFH input.
@@ -153,19 +190,28 @@ impl MsSvConv {
                 l2_normalize(&head.post_mlp.forward_t(&points, train)?)
             })
             .collect::<Result<Vec<_>>>()?;
-        if let Some(input) = &self.config.fpfh_input {
-            let finest_m = self.config.grid_sizes_m[0];
-            let rows = clouds
-                .par_iter()
-                .map(|c| fpfh_input_rows(c, finest_m, input))
-                .collect::<Result<Vec<_>>>()?
-                .concat();
-            let n = rows.len() / FPFH_INPUT_DIM;
-            per_head.push(Tensor::from_vec(rows, (n, FPFH_INPUT_DIM), &self.device)?);
-        }
+        let histograms = match &self.config.fpfh_input {
+            Some(input) => {
+                let finest_m = self.config.grid_sizes_m[0];
+                let rows = clouds
+                    .par_iter()
+                    .map(|c| fpfh_input_rows(c, finest_m, input))
+                    .collect::<Result<Vec<_>>>()?
+                    .concat();
+                let n = rows.len() / FPFH_INPUT_DIM;
+                let histograms = Tensor::from_vec(rows, (n, FPFH_INPUT_DIM), &self.device)?;
+                per_head.push(histograms.clone());
+                Some(histograms)
+            }
+            None => None,
+        };
         let x = Tensor::cat(&per_head, 1)?;
         let x = self.fusion[1].forward_t(&self.fusion[0].forward_t(&x, train)?, train)?;
-        l2_normalize(&x)
+        let learned = l2_normalize(&x)?;
+        match (&self.fpfh_skip, histograms) {
+            (Some(skip), Some(h)) => skip.forward(&h, &learned),
+            _ => Ok(learned),
+        }
     }
 }
 

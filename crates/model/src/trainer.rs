@@ -39,6 +39,8 @@ use crate::validation::{MatchTest, ValidationReport, validate};
 
 /// The first fusion block's weight, whose columns the FPFH input extends.
 const FUSION_IN_WEIGHT: &str = "fusion.0.linear.weight";
+/// The parameters of the FPFH skip, new in a network the input is added to.
+const FPFH_SKIP_PREFIX: &str = "fpfh_skip.";
 
 /// What a training run does.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -246,6 +248,14 @@ impl Trainer {
             file.tensors.insert(FUSION_IN_WEIGHT.to_owned(), widened);
         }
         let mut trainer = Self::new(&model_config, config)?;
+        if add_fpfh_input.is_some() {
+            // The skip's correction and gate are new too: they start at zero, as built.
+            let data =
+                trainer.varmap.data().lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            for (name, var) in data.iter().filter(|(n, _)| n.starts_with(FPFH_SKIP_PREFIX)) {
+                file.tensors.insert(name.clone(), var.as_tensor().zeros_like()?);
+            }
+        }
         load_into_varmap(path, &file, &trainer.varmap)?;
         trainer.provenance.notes.insert("parent_model".into(), path.display().to_string());
         // What the parent trained on is part of what this model has seen (held-out checks).

@@ -199,6 +199,35 @@ fn adding_fpfh_input_keeps_the_parent_descriptors_then_learns_to_use_them() {
     assert!(again.unwrap_err().to_string().contains("already reads FPFH"));
 }
 
+#[test]
+fn the_fpfh_skip_starts_as_the_histogram_then_opens_the_learned_branch() {
+    let cloud = room_scan(0.08);
+    let pair = moved_copy_pair(&cloud);
+    let parent = Trainer::new(&tiny_config(), quick_config(1)).unwrap();
+    let path = temp_path("fpfh-skip-parent");
+    parent.save_model(&path).unwrap();
+    let input = FpfhInput { skip: true, ..FpfhInput::default() };
+    let mut child = Trainer::adding_fpfh_input(&path, None, input, quick_config(3)).unwrap();
+    // At step 0 the descriptor is the histogram's first 32 bins, renormalised.
+    let start = child.extractor().describe(&cloud).unwrap();
+    let finest_m = tiny_config().grid_sizes_m[0];
+    let rows =
+        msreg_model::fpfh_input::fpfh_input_rows(cloud.positions(), finest_m, &input).unwrap();
+    let dim = msreg_model::fpfh_input::FPFH_INPUT_DIM;
+    for (i, row) in rows.chunks(dim).enumerate().step_by(17) {
+        let kept = &row[..32];
+        let norm = kept.iter().map(|v| v * v).sum::<f32>().sqrt().max(1e-20);
+        for (a, b) in start.row(i).iter().zip(kept) {
+            assert!((a - b / norm).abs() < 1e-5, "point {i}: {a} against {}", b / norm);
+        }
+    }
+    // Training opens the gate of the learned branch.
+    child.run(&OnePair(pair), &[], None, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    let data = child.varmap().data().lock().unwrap();
+    let gate = data["fpfh_skip.gate"].as_tensor().to_vec1::<f32>().unwrap()[0];
+    assert!(gate != 0.0, "the gate is still closed after 3 steps");
+}
+
 /// The largest magnitude in the first fusion block's FPFH columns.
 fn fusion_fpfh_columns(trainer: &Trainer) -> f32 {
     let data = trainer.varmap().data().lock().unwrap();

@@ -115,6 +115,8 @@ pub(crate) fn run(args: &PretrainArgs) -> anyhow::Result<ExitCode> {
         init: None,
         grids_m: Vec::new(),
         fpfh_input: false,
+        fpfh_skip: false,
+        fpfh_interpolate: false,
         simulated_meshes: Vec::new(),
         simulated_laser: 0.0,
         resume: args.resume,

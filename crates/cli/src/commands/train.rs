@@ -37,6 +37,14 @@ pub struct TrainArgs {
     /// (docs/model.md), the new inputs' weights starting at zero.
     #[arg(long, requires = "init")]
     pub(crate) fpfh_input: bool,
+    /// With `--fpfh-input`: also carry the histogram to the output, the learned branch
+    /// gated from zero (docs/model.md), so the network starts by describing with FPFH.
+    #[arg(long)]
+    pub(crate) fpfh_skip: bool,
+    /// With `--fpfh-input`: blend each point's input from its 4 nearest FPFH voxels instead
+    /// of sharing its voxel's (docs/model.md).
+    #[arg(long)]
+    pub(crate) fpfh_interpolate: bool,
     /// Continue the run saved in `--checkpoint`.
     #[arg(long)]
     pub(crate) resume: bool,
@@ -131,6 +139,10 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(
         args.simulated_rooms == 0 || !args.scans.is_empty(),
         "--simulated-rooms adds rooms to the pairs of --scans: give --scans too"
+    );
+    anyhow::ensure!(
+        args.fpfh_input || !(args.fpfh_skip || args.fpfh_interpolate),
+        "--fpfh-skip and --fpfh-interpolate shape the FPFH input: give --fpfh-input too"
     );
     anyhow::ensure!(
         args.simulated_rooms > 0
@@ -248,7 +260,12 @@ fn trainer(args: &TrainArgs) -> anyhow::Result<Trainer> {
         (_, Some(init), false) => {
             let grids = (!args.grids_m.is_empty()).then(|| args.grids_m.clone());
             if args.fpfh_input {
-                Trainer::adding_fpfh_input(init, grids, FpfhInput::default(), config)?
+                let input = FpfhInput {
+                    skip: args.fpfh_skip,
+                    interpolate: args.fpfh_interpolate,
+                    ..FpfhInput::default()
+                };
+                Trainer::adding_fpfh_input(init, grids, input, config)?
             } else {
                 Trainer::from_model_file(init, grids, config)?
             }

@@ -47,6 +47,14 @@ pub struct UdgeArgs {
     /// starting from `--model`'s weights with the new inputs' weights at zero.
     #[arg(long, conflicts_with = "resume")]
     fpfh_input: bool,
+    /// With `--fpfh-input`: also carry the histogram to the output, the learned branch
+    /// gated from zero (docs/model.md), so the network starts by describing with FPFH.
+    #[arg(long, requires = "fpfh_input")]
+    fpfh_skip: bool,
+    /// With `--fpfh-input`: blend each point's input from its 4 nearest FPFH voxels instead
+    /// of sharing its voxel's (docs/model.md).
+    #[arg(long, requires = "fpfh_input")]
+    fpfh_interpolate: bool,
     /// The transferred model file.
     #[arg(long)]
     out: PathBuf,
@@ -112,6 +120,8 @@ pub(crate) fn run(args: &UdgeArgs) -> anyhow::Result<ExitCode> {
         init: (!args.resume).then(|| args.model.clone()),
         grids_m: args.grids_m.clone(),
         fpfh_input: args.fpfh_input,
+        fpfh_skip: args.fpfh_skip,
+        fpfh_interpolate: args.fpfh_interpolate,
         resume: args.resume,
         scans,
         preset: args.preset,
