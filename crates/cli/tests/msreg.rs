@@ -152,3 +152,62 @@ fn room_objects_and_the_laser_need_simulated_rooms() {
         assert!(stderr.contains("give --simulated-rooms N too"), "{extra:?}: {stderr}");
     }
 }
+
+#[test]
+fn a_training_run_under_a_split_refuses_held_out_inputs() {
+    // A data folder with one training scan and one test scan, and a split naming them.
+    let root = scratch("split-root");
+    std::fs::create_dir_all(root.join("train")).unwrap();
+    std::fs::create_dir_all(root.join("test")).unwrap();
+    write_pair(&root.join("train"));
+    write_pair(&root.join("test"));
+    let split = root.join("split.toml");
+    std::fs::write(&split, "name = \"t\"\ntrain = [\"train/*.ply\"]\ntest = [\"test/*.ply\"]\n")
+        .unwrap();
+    let (split, data) = (split.display().to_string(), root.display().to_string());
+    let test_scan = root.join("test/src.ply").display().to_string();
+    let test_dir = root.join("test").display().to_string();
+    let train_scan = root.join("train/src.ply").display().to_string();
+    for (scans, meshes) in [
+        (vec![train_scan.clone(), test_scan.clone()], vec![]),
+        (vec![test_dir], vec![]),
+        (vec![train_scan.clone()], vec![test_scan.clone()]),
+    ] {
+        let mut args = vec!["udge", "--model", "m.safetensors", "--preset", "3dmatch"];
+        args.extend([
+            "--split",
+            &split,
+            "--data-root",
+            &data,
+            "--steps",
+            "1",
+            "--out",
+            "o.safetensors",
+        ]);
+        args.push("--scans");
+        args.extend(scans.iter().map(String::as_str));
+        if !meshes.is_empty() {
+            args.extend(["--simulated-rooms", "1", "--simulated-meshes"]);
+            args.extend(meshes.iter().map(String::as_str));
+        }
+        let o = msreg(&root, &args, &[]);
+        assert_ne!(o.status.code(), Some(0), "{args:?}");
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(stderr.contains("`test` group"), "{args:?}: {stderr}");
+    }
+    // The training scan alone passes the check (and the run fails later, for other reasons).
+    let mut args = vec!["udge", "--model", "m.safetensors", "--preset", "3dmatch"];
+    args.extend([
+        "--split",
+        &split,
+        "--data-root",
+        &data,
+        "--steps",
+        "1",
+        "--out",
+        "o.safetensors",
+    ]);
+    args.extend(["--scans", &train_scan]);
+    let stderr = String::from_utf8_lossy(&msreg(&root, &args, &[]).stderr).into_owned();
+    assert!(!stderr.contains("group") && stderr.contains("1 unlabelled scans"), "{stderr}");
+}

@@ -136,6 +136,8 @@ pub(crate) fn run(args: &PretrainArgs) -> anyhow::Result<ExitCode> {
         checkpoint_every: c.checkpoint_every,
         out: args.out.clone(),
         minutes: None,
+        split: None,
+        data_root: PathBuf::from("../shared/data"),
     })
 }
 

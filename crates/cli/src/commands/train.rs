@@ -2,12 +2,13 @@
 //! synthetic shapes, with a progress bar, held-out validation, atomic checkpoints, `--resume`
 //! and a clean stop on Ctrl-C (the last checkpoint is kept and the run can be resumed).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use clap::Args;
+use msreg_bench::splits::{Split, SplitGroup};
 use msreg_geometry::ports::{PairSource, TrainingPair};
 use msreg_model::trainer::{TrainConfig, TrainEvent, Trainer};
 use msreg_model::{FpfhInput, ModelConfig};
@@ -110,6 +111,69 @@ pub struct TrainArgs {
     /// model as if `--steps` had been reached (the checkpoint resumes it).
     #[arg(long)]
     pub(crate) minutes: Option<f64>,
+    /// A split file (configs/splits/*.toml, its patterns relative to --data-root): refuse
+    /// to start when a scan or mesh the run would read is outside its `train` and
+    /// `validation` groups (held-out discipline, enforced before a step is taken).
+    #[arg(long)]
+    pub(crate) split: Option<PathBuf>,
+    /// The folder --split's patterns are relative to.
+    #[arg(long, default_value = "../shared/data")]
+    pub(crate) data_root: PathBuf,
+}
+
+/// Refuses `inputs` (files, or folders: every file under them that the split names) when
+/// one lies outside the split's `train` and `validation` groups, or a file the split does
+/// not name at all.
+///
+/// # Errors
+/// Naming the first such input and its group.
+pub(crate) fn check_training_inputs(
+    split: &Path,
+    data_root: &Path,
+    inputs: &[PathBuf],
+) -> anyhow::Result<()> {
+    let split = Split::load(split, data_root)?;
+    let allowed =
+        |g: Option<SplitGroup>| matches!(g, Some(SplitGroup::Train | SplitGroup::Validation));
+    for input in inputs {
+        if input.is_dir() {
+            let pattern = input.join("**").join("*");
+            let mut named = 0;
+            for file in glob::glob(&pattern.to_string_lossy())?.filter_map(Result::ok) {
+                let group = split.group_of(&file);
+                if group.is_none() {
+                    continue;
+                }
+                named += 1;
+                anyhow::ensure!(
+                    allowed(group),
+                    "{} is in split {}'s `{}` group: a training run reads train and validation only",
+                    file.display(),
+                    split.name,
+                    group.map_or("?", SplitGroup::name)
+                );
+            }
+            anyhow::ensure!(
+                named > 0,
+                "split {} names no file under {}",
+                split.name,
+                input.display()
+            );
+        } else {
+            let group = split.group_of(input);
+            anyhow::ensure!(
+                allowed(group),
+                "{} is {}: a training run reads split {}'s train and validation only",
+                input.display(),
+                group.map_or_else(
+                    || "not in the split".to_owned(),
+                    |g| format!("in its `{}` group", g.name())
+                ),
+                split.name
+            );
+        }
+    }
+    Ok(())
 }
 
 /// The first `len - held_out` pairs of a source: what training sees.
@@ -126,6 +190,11 @@ impl<S: PairSource> PairSource for Training<'_, S> {
 }
 
 pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
+    if let Some(split) = &args.split {
+        let inputs: Vec<PathBuf> =
+            args.scans.iter().chain(&args.simulated_meshes).cloned().collect();
+        check_training_inputs(split, &args.data_root, &inputs)?;
+    }
     anyhow::ensure!(
         args.grids_m.is_empty() || args.init.is_some(),
         "--grids-m replaces the grids of the --init model: give --init MODEL with it"

@@ -104,12 +104,33 @@ pub struct UdgeArgs {
     /// checkpoint resumes the run).
     #[arg(long)]
     minutes: Option<f64>,
+    /// A split file (configs/splits/*.toml, patterns relative to --data-root): refuse to
+    /// start when a scan or mesh the run would read is outside its `train` and `validation`
+    /// groups.
+    #[arg(long)]
+    split: Option<PathBuf>,
+    /// The folder --split's patterns are relative to.
+    #[arg(long, default_value = "../shared/data")]
+    data_root: PathBuf,
     /// Where back-projected depth frames are written.
     #[arg(long, default_value = "target/udge/frames")]
     frames_dir: PathBuf,
 }
 
 pub(crate) fn run(args: &UdgeArgs) -> anyhow::Result<ExitCode> {
+    // Checked on the user's paths, before depth frames are back-projected under other names.
+    if let Some(split) = &args.split {
+        let mut inputs = Vec::new();
+        for arg in &args.scans {
+            if is_glob(arg) {
+                inputs.extend(glob::glob(arg)?.filter_map(Result::ok));
+            } else {
+                inputs.push(PathBuf::from(arg));
+            }
+        }
+        inputs.extend(args.simulated_meshes.iter().cloned());
+        train::check_training_inputs(split, &args.data_root, &inputs)?;
+    }
     let scans = collect_scans(&args.scans, &args.frames_dir)?;
     anyhow::ensure!(!scans.is_empty(), "no scan found in {}", args.scans.join(" "));
     check_readable(&scans)?;
@@ -141,6 +162,8 @@ pub(crate) fn run(args: &UdgeArgs) -> anyhow::Result<ExitCode> {
         checkpoint_every: args.checkpoint_every,
         out: args.out.clone(),
         minutes: args.minutes,
+        split: None,
+        data_root: args.data_root.clone(),
     })
 }
 
