@@ -113,6 +113,11 @@ impl MeshBvh {
         (self.nodes[0].bounds.lo, self.nodes[0].bounds.hi)
     }
 
+    /// The triangles' corners (each vertex once per triangle it belongs to).
+    pub fn vertices(&self) -> impl Iterator<Item = &Point3<f64>> {
+        self.triangles.iter().flatten()
+    }
+
     /// Number of triangles.
     pub fn len(&self) -> usize {
         self.triangles.len()

@@ -114,8 +114,8 @@ impl IndoorScene {
 
     /// Adds `count` objects drawn from `library` (with replacement), each under a uniformly
     /// random rotation, scaled so that its bounding box's diagonal is drawn from
-    /// `diagonal_m`, standing on the floor at least 0.5 m from the walls; all of it from
-    /// `seed`.
+    /// `diagonal_m`, standing on the floor (its lowest vertex at z = 0) at least 0.5 m from
+    /// the walls; all of it from `seed`.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for an empty library with `count > 0`, a size range that
@@ -164,16 +164,9 @@ impl IndoorScene {
             let scale = rng.random_range(diagonal_m.clone()) / diagonal;
             let rotation = random_rotation(&mut rng);
             let centre = Point3::from((lo.coords + hi.coords) / 2.0);
-            // The lowest point of the turned, scaled mesh: of its box's corners, a bound.
-            let lowest = (0..8)
-                .map(|i| {
-                    let corner = Point3::new(
-                        if i & 1 == 0 { lo.x } else { hi.x },
-                        if i & 2 == 0 { lo.y } else { hi.y },
-                        if i & 4 == 0 { lo.z } else { hi.z },
-                    );
-                    (rotation * ((corner - centre) * scale)).z
-                })
+            let lowest = mesh
+                .vertices()
+                .map(|p| (rotation * ((p - centre) * scale)).z)
                 .fold(f64::INFINITY, f64::min);
             let at = Vector3::new(
                 rng.random_range(0.5..room.x - 0.5),
