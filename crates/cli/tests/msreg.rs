@@ -168,46 +168,28 @@ fn a_training_run_under_a_split_refuses_held_out_inputs() {
     let test_scan = root.join("test/src.ply").display().to_string();
     let test_dir = root.join("test").display().to_string();
     let train_scan = root.join("train/src.ply").display().to_string();
-    for (scans, meshes) in [
-        (vec![train_scan.clone(), test_scan.clone()], vec![]),
-        (vec![test_dir], vec![]),
-        (vec![train_scan.clone()], vec![test_scan.clone()]),
-    ] {
+    let udge = |scans: &[&str], meshes: &[&str]| {
         let mut args = vec!["udge", "--model", "m.safetensors", "--preset", "3dmatch"];
-        args.extend([
-            "--split",
-            &split,
-            "--data-root",
-            &data,
-            "--steps",
-            "1",
-            "--out",
-            "o.safetensors",
-        ]);
-        args.push("--scans");
-        args.extend(scans.iter().map(String::as_str));
+        args.extend(["--split", &split, "--data-root", &data]);
+        args.extend(["--steps", "1", "--out", "o.safetensors", "--scans"]);
+        args.extend(scans);
         if !meshes.is_empty() {
             args.extend(["--simulated-rooms", "1", "--simulated-meshes"]);
-            args.extend(meshes.iter().map(String::as_str));
+            args.extend(meshes);
         }
         let o = msreg(&root, &args, &[]);
-        assert_ne!(o.status.code(), Some(0), "{args:?}");
-        let stderr = String::from_utf8_lossy(&o.stderr);
-        assert!(stderr.contains("`test` group"), "{args:?}: {stderr}");
+        (o.status.code(), String::from_utf8_lossy(&o.stderr).into_owned())
+    };
+    for (scans, meshes) in [
+        (vec![train_scan.as_str(), &test_scan], vec![]),
+        (vec![&test_dir], vec![]),
+        (vec![&train_scan], vec![test_scan.as_str()]),
+    ] {
+        let (code, stderr) = udge(&scans, &meshes);
+        assert_ne!(code, Some(0), "{scans:?} {meshes:?}");
+        assert!(stderr.contains("`test` group"), "{scans:?} {meshes:?}: {stderr}");
     }
     // The training scan alone passes the check (and the run fails later, for other reasons).
-    let mut args = vec!["udge", "--model", "m.safetensors", "--preset", "3dmatch"];
-    args.extend([
-        "--split",
-        &split,
-        "--data-root",
-        &data,
-        "--steps",
-        "1",
-        "--out",
-        "o.safetensors",
-    ]);
-    args.extend(["--scans", &train_scan]);
-    let stderr = String::from_utf8_lossy(&msreg(&root, &args, &[]).stderr).into_owned();
+    let (_, stderr) = udge(&[&train_scan], &[]);
     assert!(!stderr.contains("group") && stderr.contains("1 unlabelled scans"), "{stderr}");
 }

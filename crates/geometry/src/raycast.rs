@@ -108,6 +108,19 @@ impl MeshBvh {
         Ok(bvh)
     }
 
+    /// The unit cube `[0, 1]³` as 12 triangles (a fixture for tests and examples).
+    pub fn unit_cube() -> Self {
+        let v: Vec<Point3<f64>> = (0..8)
+            .map(|i| Point3::new(f64::from(i & 1), f64::from((i >> 1) & 1), f64::from(i >> 2)))
+            .collect();
+        let faces =
+            [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]];
+        let t: Vec<[u32; 3]> =
+            faces.iter().flat_map(|f| [[f[0], f[1], f[2]], [f[0], f[2], f[3]]]).collect();
+        // Eight finite vertices and in-range indices: construction cannot fail.
+        Self::new(&v, &t).unwrap_or_else(|_| unreachable!("the unit cube is a valid mesh"))
+    }
+
     /// The box holding every vertex: (lowest corner, highest corner).
     pub fn bounds(&self) -> (Point3<f64>, Point3<f64>) {
         (self.nodes[0].bounds.lo, self.nodes[0].bounds.hi)
@@ -230,21 +243,9 @@ fn triangle_hit(t: &[Point3<f64>; 3], o: &Point3<f64>, d: &Vector3<f64>) -> Opti
 mod tests {
     use super::*;
 
-    /// A unit cube [0, 1]³ as 12 triangles.
-    fn cube() -> MeshBvh {
-        let v: Vec<Point3<f64>> = (0..8)
-            .map(|i| Point3::new(f64::from(i & 1), f64::from((i >> 1) & 1), f64::from(i >> 2)))
-            .collect();
-        let faces =
-            [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]];
-        let t: Vec<[u32; 3]> =
-            faces.iter().flat_map(|f| [[f[0], f[1], f[2]], [f[0], f[2], f[3]]]).collect();
-        MeshBvh::new(&v, &t).unwrap()
-    }
-
     #[test]
     fn nearest_hit_of_a_cube_from_outside_and_inside() {
-        let c = cube();
+        let c = MeshBvh::unit_cube();
         let t = c.cast(&Point3::new(-2.0, 0.5, 0.5), &Vector3::x()).unwrap();
         assert!((t - 2.0).abs() < 1e-12, "{t}");
         let t = c.cast(&Point3::new(0.3, 0.5, 0.5), &Vector3::x()).unwrap();

@@ -547,16 +547,8 @@ mod tests {
         assert!((t - 1.5).abs() < 1e-12);
     }
 
-    /// A unit cube [0, 1]³ as a mesh.
     fn cube_mesh() -> Arc<MeshBvh> {
-        let v: Vec<Point3<f64>> = (0..8)
-            .map(|i| Point3::new(f64::from(i & 1), f64::from((i >> 1) & 1), f64::from(i >> 2)))
-            .collect();
-        let faces =
-            [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]];
-        let t: Vec<[u32; 3]> =
-            faces.iter().flat_map(|f| [[f[0], f[1], f[2]], [f[0], f[2], f[3]]]).collect();
-        Arc::new(MeshBvh::new(&v, &t).unwrap())
+        Arc::new(MeshBvh::unit_cube())
     }
 
     #[test]
