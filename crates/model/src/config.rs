@@ -65,6 +65,11 @@ pub struct FpfhInput {
     /// not share one input (ties that the contrastive loss's hardest negatives fall on).
     #[serde(default)]
     pub interpolate: bool,
+    /// With `skip`: bound the learned branch's weight to `(−b, b)` (the gate enters as
+    /// `b · tanh(g / b)`), so that it can refine the unit-length histogram but never
+    /// outweigh it; `None` leaves the gate free.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gate_bound: Option<f64>,
 }
 
 impl Default for FpfhInput {
@@ -75,6 +80,7 @@ impl Default for FpfhInput {
             feature_radius_voxels: default_feature_radius_voxels(),
             skip: false,
             interpolate: false,
+            gate_bound: None,
         }
     }
 }
@@ -198,6 +204,9 @@ impl ModelConfig {
             {
                 return bad(format!("fpfh_input.{name} {v} is not a positive finite number"));
             }
+            if let Some(b) = f.gate_bound.filter(|b| !(b.is_finite() && *b > 0.0)) {
+                return bad(format!("fpfh_input.gate_bound {b} is not a positive finite number"));
+            }
         }
         Ok(())
     }
@@ -278,6 +287,13 @@ mod tests {
                     ..base.clone()
                 },
                 "fpfh_input.grid_factor 0",
+            ),
+            (
+                ModelConfig {
+                    fpfh_input: Some(FpfhInput { gate_bound: Some(-1.0), ..FpfhInput::default() }),
+                    ..base.clone()
+                },
+                "fpfh_input.gate_bound -1",
             ),
         ] {
             let err = config.validate().unwrap_err().to_string();

@@ -69,14 +69,25 @@ struct Head {
 struct FpfhSkip {
     delta: Tensor,
     gate: Tensor,
+    gate_bound: Option<f64>,
 }
 
 impl FpfhSkip {
-    fn new(dim: usize, vb: VarBuilder<'_>) -> Result<Self> {
+    fn new(dim: usize, gate_bound: Option<f64>, vb: VarBuilder<'_>) -> Result<Self> {
         let zero = Init::Const(0.0);
         Ok(Self {
             delta: vb.get_with_hints((dim, FPFH_INPUT_DIM), "delta", zero)?,
             gate: vb.get_with_hints(1, "gate", zero)?,
+            gate_bound,
+        })
+    }
+
+    /// The learned branch's weight: the gate, or `b · tanh(g / b)` under a bound `b` (the
+    /// same value and slope at zero, so a bound does not change how training starts).
+    fn weight(&self) -> Result<Tensor> {
+        Ok(match self.gate_bound {
+            Some(b) => ((&self.gate / b)?.tanh()? * b)?,
+            None => self.gate.clone(),
         })
     }
 
@@ -89,7 +100,7 @@ impl FpfhSkip {
             skip = skip.pad_with_zeros(1, 0, dim - kept)?;
         }
         let corrected = (skip + histograms.matmul(&self.delta.t()?)?)?;
-        l2_normalize(&(corrected + learned.broadcast_mul(&self.gate)?)?)
+        l2_normalize(&(corrected + learned.broadcast_mul(&self.weight()?)?)?)
     }
 }
 
@@ -135,7 +146,9 @@ impl MsSvConv {
             MlpBlock::new(dim, dim, false, 0.05, vf.pp("1"))?,
         ];
         let fpfh_skip = match &config.fpfh_input {
-            Some(input) if input.skip => Some(FpfhSkip::new(dim, vb.pp("fpfh_skip"))?),
+            Some(input) if input.skip => {
+                Some(FpfhSkip::new(dim, input.gate_bound, vb.pp("fpfh_skip"))?)
+            }
             _ => None,
         };
         Ok(Self { config: config.clone(), heads, fusion, fpfh_skip, device: vb.device().clone() })

@@ -228,6 +228,45 @@ fn the_fpfh_skip_starts_as_the_histogram_then_opens_the_learned_branch() {
     assert!(gate != 0.0, "the gate is still closed after 3 steps");
 }
 
+#[test]
+fn a_bounded_gate_keeps_the_descriptor_near_the_histogram() {
+    let cloud = room_scan(0.08);
+    let parent = Trainer::new(&tiny_config(), quick_config(1)).unwrap();
+    let path = temp_path("fpfh-gate-parent");
+    parent.save_model(&path).unwrap();
+    let finest_m = tiny_config().grid_sizes_m[0];
+    let dim = msreg_model::fpfh_input::FPFH_INPUT_DIM;
+    // The smallest cosine between a point's descriptor and its histogram's first 32 bins,
+    // with the gate forced wide open.
+    let min_cosine = |gate_bound: Option<f64>| {
+        let input = FpfhInput { skip: true, gate_bound, ..FpfhInput::default() };
+        let child = Trainer::adding_fpfh_input(&path, None, input, quick_config(1)).unwrap();
+        {
+            let data = child.varmap().data().lock().unwrap();
+            let gate = &data["fpfh_skip.gate"];
+            gate.set(&gate.as_tensor().ones_like().unwrap().affine(100.0, 0.0).unwrap()).unwrap();
+        }
+        let d = child.extractor().describe(&cloud).unwrap();
+        let rows =
+            msreg_model::fpfh_input::fpfh_input_rows(cloud.positions(), finest_m, &input).unwrap();
+        rows.chunks(dim)
+            .enumerate()
+            .filter_map(|(i, row)| {
+                let norm = row[..32].iter().map(|v| v * v).sum::<f32>().sqrt();
+                (norm > 0.0).then(|| {
+                    d.row(i).iter().zip(&row[..32]).map(|(a, b)| a * b / norm).sum::<f32>()
+                })
+            })
+            .fold(f32::INFINITY, f32::min)
+    };
+    // A weight of at most 0.5 on a unit vector beside the kept bins (nearly all of a unit
+    // histogram): within about 30° (cos 0.866), 37° if the dropped bin held a third of it.
+    let bounded = min_cosine(Some(0.5));
+    assert!(bounded >= 0.8, "bounded: {bounded}");
+    let free = min_cosine(None);
+    assert!(free < bounded, "free gate {free} vs bounded {bounded}");
+}
+
 /// The largest magnitude in the first fusion block's FPFH columns.
 fn fusion_fpfh_columns(trainer: &Trainer) -> f32 {
     let data = trainer.varmap().data().lock().unwrap();

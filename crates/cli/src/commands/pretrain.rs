@@ -117,6 +117,7 @@ pub(crate) fn run(args: &PretrainArgs) -> anyhow::Result<ExitCode> {
         fpfh_input: false,
         fpfh_skip: false,
         fpfh_interpolate: false,
+        fpfh_gate_bound: None,
         simulated_meshes: Vec::new(),
         simulated_laser: 0.0,
         resume: args.resume,

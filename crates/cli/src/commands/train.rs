@@ -46,6 +46,10 @@ pub struct TrainArgs {
     /// of sharing its voxel's (docs/model.md).
     #[arg(long)]
     pub(crate) fpfh_interpolate: bool,
+    /// With `--fpfh-skip`: bound the learned branch's weight to (−B, B), so that it refines
+    /// the histogram but never outweighs it (docs/model.md).
+    #[arg(long, value_name = "B")]
+    pub(crate) fpfh_gate_bound: Option<f64>,
     /// Continue the run saved in `--checkpoint`.
     #[arg(long)]
     pub(crate) resume: bool,
@@ -210,6 +214,10 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         "--simulated-rooms adds rooms to the pairs of --scans: give --scans too"
     );
     anyhow::ensure!(
+        args.fpfh_skip || args.fpfh_gate_bound.is_none(),
+        "--fpfh-gate-bound bounds the gate of --fpfh-skip: give --fpfh-skip too"
+    );
+    anyhow::ensure!(
         args.fpfh_input || !(args.fpfh_skip || args.fpfh_interpolate),
         "--fpfh-skip and --fpfh-interpolate shape the FPFH input: give --fpfh-input too"
     );
@@ -332,6 +340,7 @@ fn trainer(args: &TrainArgs) -> anyhow::Result<Trainer> {
                 let input = FpfhInput {
                     skip: args.fpfh_skip,
                     interpolate: args.fpfh_interpolate,
+                    gate_bound: args.fpfh_gate_bound,
                     ..FpfhInput::default()
                 };
                 Trainer::adding_fpfh_input(init, grids, input, config)?

@@ -55,6 +55,10 @@ pub struct UdgeArgs {
     /// of sharing its voxel's (docs/model.md).
     #[arg(long, requires = "fpfh_input")]
     fpfh_interpolate: bool,
+    /// With `--fpfh-skip`: bound the learned branch's weight to (−B, B), so that it refines
+    /// the histogram but never outweighs it (docs/model.md).
+    #[arg(long, value_name = "B", requires = "fpfh_skip")]
+    fpfh_gate_bound: Option<f64>,
     /// The transferred model file.
     #[arg(long)]
     out: PathBuf,
@@ -143,6 +147,7 @@ pub(crate) fn run(args: &UdgeArgs) -> anyhow::Result<ExitCode> {
         fpfh_input: args.fpfh_input,
         fpfh_skip: args.fpfh_skip,
         fpfh_interpolate: args.fpfh_interpolate,
+        fpfh_gate_bound: args.fpfh_gate_bound,
         resume: args.resume,
         scans,
         preset: args.preset,
