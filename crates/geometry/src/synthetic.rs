@@ -58,7 +58,7 @@ impl SceneMesh {
         // the scale, so a hit at t there is a hit at t in the world's units too.
         let local_o = self.pose.inverse_transform_point(o) / self.scale;
         let local_d = self.pose.inverse_transform_vector(d) / self.scale;
-        self.mesh.cast(&Point3::from(local_o.coords), &local_d)
+        self.mesh.cast(&local_o, &local_d)
     }
 }
 

@@ -196,10 +196,11 @@ impl ModelConfig {
             return bad("descriptor_dim is 0".into());
         }
         if let Some(f) = &self.fpfh_input {
-            let lengths =
-                [("grid_factor", f.grid_factor), ("normal_radius_voxels", f.normal_radius_voxels)];
-            let lengths =
-                lengths.into_iter().chain([("feature_radius_voxels", f.feature_radius_voxels)]);
+            let lengths = [
+                ("grid_factor", f.grid_factor),
+                ("normal_radius_voxels", f.normal_radius_voxels),
+                ("feature_radius_voxels", f.feature_radius_voxels),
+            ];
             if let Some((name, v)) = lengths.into_iter().find(|(_, v)| !(v.is_finite() && *v > 0.0))
             {
                 return bad(format!("fpfh_input.{name} {v} is not a positive finite number"));

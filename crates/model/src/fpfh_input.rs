@@ -92,10 +92,7 @@ fn blend(
             *o += w * r;
         }
     }
-    let norm = out.iter().map(|v| v * v).sum::<f32>().sqrt();
-    if norm > 0.0 {
-        out.iter_mut().for_each(|v| *v /= norm);
-    }
+    normalize_in_place(&mut out);
     out
 }
 
@@ -105,11 +102,16 @@ fn hellinger(histogram: &[f32]) -> [f32; FPFH_INPUT_DIM] {
     for (r, h) in row.iter_mut().zip(histogram) {
         *r = h.max(0.0).sqrt();
     }
+    normalize_in_place(&mut row);
+    row
+}
+
+/// Scales `row` to unit length; a zero row stays zero.
+fn normalize_in_place(row: &mut [f32]) {
     let norm = row.iter().map(|v| v * v).sum::<f32>().sqrt();
     if norm > 0.0 {
         row.iter_mut().for_each(|v| *v /= norm);
     }
-    row
 }
 
 #[cfg(test)]

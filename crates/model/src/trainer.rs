@@ -42,6 +42,30 @@ const FUSION_IN_WEIGHT: &str = "fusion.0.linear.weight";
 /// The parameters of the FPFH skip, new in a network the input is added to.
 const FPFH_SKIP_PREFIX: &str = "fpfh_skip.";
 
+/// The parent's tensors made to fit a network given the FPFH input: the first fusion
+/// block's weight gains the input's columns and the skip's parameters appear, all zero, so
+/// the network describes as its parent did (the skip's gate shut).
+///
+/// # Errors
+/// [`Error::WeightsMismatch`] if the parent has no first fusion block.
+fn widen_for_fpfh_input(
+    path: &Path,
+    tensors: &mut std::collections::HashMap<String, Tensor>,
+    varmap: &VarMap,
+) -> Result<()> {
+    let weight = tensors.get(FUSION_IN_WEIGHT).ok_or_else(|| Error::WeightsMismatch {
+        path: path.to_path_buf(),
+        detail: format!("tensor {FUSION_IN_WEIGHT} is missing"),
+    })?;
+    let widened = weight.pad_with_zeros(1, 0, FPFH_INPUT_DIM)?;
+    tensors.insert(FUSION_IN_WEIGHT.to_owned(), widened);
+    let data = varmap.data().lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    for (name, var) in data.iter().filter(|(n, _)| n.starts_with(FPFH_SKIP_PREFIX)) {
+        tensors.insert(name.clone(), var.as_tensor().zeros_like()?);
+    }
+    Ok(())
+}
+
 /// What a training run does.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -237,24 +261,10 @@ impl Trainer {
                 return Err(Error::Config(format!("{} already reads FPFH inputs", path.display())));
             }
             model_config.fpfh_input = Some(input);
-            let weight =
-                file.tensors.get(FUSION_IN_WEIGHT).ok_or_else(|| Error::WeightsMismatch {
-                    path: path.to_path_buf(),
-                    detail: format!("tensor {FUSION_IN_WEIGHT} is missing"),
-                })?;
-            let zeros =
-                Tensor::zeros((weight.dim(0)?, FPFH_INPUT_DIM), weight.dtype(), weight.device())?;
-            let widened = Tensor::cat(&[weight, &zeros], 1)?;
-            file.tensors.insert(FUSION_IN_WEIGHT.to_owned(), widened);
         }
         let mut trainer = Self::new(&model_config, config)?;
         if add_fpfh_input.is_some() {
-            // The skip's correction and gate are new too: they start at zero, as built.
-            let data =
-                trainer.varmap.data().lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-            for (name, var) in data.iter().filter(|(n, _)| n.starts_with(FPFH_SKIP_PREFIX)) {
-                file.tensors.insert(name.clone(), var.as_tensor().zeros_like()?);
-            }
+            widen_for_fpfh_input(path, &mut file.tensors, &trainer.varmap)?;
         }
         load_into_varmap(path, &file, &trainer.varmap)?;
         trainer.provenance.notes.insert("parent_model".into(), path.display().to_string());

@@ -144,17 +144,15 @@ pub(crate) fn check_training_inputs(
             let pattern = input.join("**").join("*");
             let mut named = 0;
             for file in glob::glob(&pattern.to_string_lossy())?.filter_map(Result::ok) {
-                let group = split.group_of(&file);
-                if group.is_none() {
-                    continue;
-                }
+                // Files the split does not name (licences, pose files) are not scans.
+                let Some(group) = split.group_of(&file) else { continue };
                 named += 1;
                 anyhow::ensure!(
-                    allowed(group),
+                    allowed(Some(group)),
                     "{} is in split {}'s `{}` group: a training run reads train and validation only",
                     file.display(),
                     split.name,
-                    group.map_or("?", SplitGroup::name)
+                    group.name()
                 );
             }
             anyhow::ensure!(
