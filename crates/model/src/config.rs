@@ -5,6 +5,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::fpfh_input::FPFH_INPUT_DIM;
 
 /// One MS-SVConv configuration (SPEC §1.1): which grids, shared or independent U-Nets, and a
 /// width multiplier for CPU-sized models.
@@ -70,6 +71,16 @@ pub struct FpfhInput {
     /// outweigh it; `None` leaves the gate free.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gate_bound: Option<f64>,
+    /// Compute a histogram at every grid of the model, not only the finest (each grid
+    /// voxelised at `grid_factor` times itself, the radii in its voxels): `S ×
+    /// FPFH_INPUT_DIM` input columns, the finest first, the multi-scale context of MS-SVConv
+    /// in a rotation-invariant form. The skip's `S(h)` still reads the finest histogram.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub per_grid: bool,
+    /// The learned branch reads the histograms alone: the network holds and runs no U-Net,
+    /// so every part of the descriptor is a function of rotation-invariant inputs.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub histogram_only: bool,
 }
 
 impl Default for FpfhInput {
@@ -81,6 +92,8 @@ impl Default for FpfhInput {
             skip: false,
             interpolate: false,
             gate_bound: None,
+            per_grid: false,
+            histogram_only: false,
         }
     }
 }
@@ -215,6 +228,21 @@ impl ModelConfig {
     /// Number of heads S.
     pub fn num_heads(&self) -> usize {
         self.grid_sizes_m.len()
+    }
+
+    /// Columns of the FPFH input: one histogram, or one per grid with
+    /// [`FpfhInput::per_grid`]; 0 without the input.
+    pub fn fpfh_columns(&self) -> usize {
+        match &self.fpfh_input {
+            Some(f) if f.per_grid => self.num_heads() * FPFH_INPUT_DIM,
+            Some(_) => FPFH_INPUT_DIM,
+            None => 0,
+        }
+    }
+
+    /// Whether the network runs U-Net heads (all but [`FpfhInput::histogram_only`] do).
+    pub fn has_unet(&self) -> bool {
+        !self.fpfh_input.is_some_and(|f| f.histogram_only)
     }
 
     /// The U-Net channel plan for this width.

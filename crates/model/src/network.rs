@@ -63,7 +63,7 @@ struct Head {
 }
 
 /// The learned correction of the FPFH skip ([`crate::config::FpfhInput::skip`]): `delta`
-/// (`descriptor_dim × FPFH_INPUT_DIM`) and the gate of the learned branch, both zero at
+/// (`descriptor_dim ×` the input's columns) and the gate of the learned branch, both zero at
 /// initialisation.
 #[derive(Debug, Clone)]
 struct FpfhSkip {
@@ -73,10 +73,15 @@ struct FpfhSkip {
 }
 
 impl FpfhSkip {
-    fn new(dim: usize, gate_bound: Option<f64>, vb: VarBuilder<'_>) -> Result<Self> {
+    fn new(
+        dim: usize,
+        columns: usize,
+        gate_bound: Option<f64>,
+        vb: VarBuilder<'_>,
+    ) -> Result<Self> {
         let zero = Init::Const(0.0);
         Ok(Self {
-            delta: vb.get_with_hints((dim, FPFH_INPUT_DIM), "delta", zero)?,
+            delta: vb.get_with_hints((dim, columns), "delta", zero)?,
             gate: vb.get_with_hints(1, "gate", zero)?,
             gate_bound,
         })
@@ -91,7 +96,8 @@ impl FpfhSkip {
         })
     }
 
-    /// `normalize(S(h) + h·Δᵀ + g · learned)` for histogram rows `h` and unit rows `learned`.
+    /// `normalize(S(h) + h·Δᵀ + g · learned)` for histogram rows `h` (the finest grid's
+    /// first) and unit rows `learned`.
     fn forward(&self, histograms: &Tensor, learned: &Tensor) -> Result<Tensor> {
         let dim = learned.dim(1)?;
         let kept = dim.min(FPFH_INPUT_DIM);
@@ -109,8 +115,9 @@ impl FpfhSkip {
 /// Parameter names (what a weight file holds): `heads.{h}.unet.…`, `heads.{h}.post_mlp.…`
 /// (one head `h = 0` with shared weights, one per grid otherwise) and `fusion.{0,1}.…`.
 /// With [`ModelConfig::fpfh_input`] the first fusion block also reads each point's FPFH
-/// input, its weight's last [`FPFH_INPUT_DIM`] columns; with its `skip`, `fpfh_skip.delta`
-/// and `fpfh_skip.gate` carry the histogram to the output.
+/// input, its weight's last [`ModelConfig::fpfh_columns`] columns; with its `skip`,
+/// `fpfh_skip.delta` and `fpfh_skip.gate` carry the histogram to the output; with its
+/// `histogram_only` there are no heads and the fusion reads the input alone.
 #[derive(Debug, Clone)]
 pub struct MsSvConv {
     config: ModelConfig,
@@ -129,7 +136,11 @@ impl MsSvConv {
     pub fn new(config: &ModelConfig, vb: VarBuilder<'_>) -> Result<Self> {
         config.validate()?;
         let channels = config.channels();
-        let n_weight_sets = if config.shared_weights { 1 } else { config.num_heads() };
+        let n_weight_sets = match (config.has_unet(), config.shared_weights) {
+            (false, _) => 0,
+            (true, true) => 1,
+            (true, false) => config.num_heads(),
+        };
         let dim = config.descriptor_dim;
         let heads = (0..n_weight_sets)
             .map(|h| {
@@ -146,18 +157,22 @@ impl MsSvConv {
             MlpBlock::new(dim, dim, false, 0.05, vf.pp("1"))?,
         ];
         let fpfh_skip = match &config.fpfh_input {
-            Some(input) if input.skip => {
-                Some(FpfhSkip::new(dim, input.gate_bound, vb.pp("fpfh_skip"))?)
-            }
+            Some(input) if input.skip => Some(FpfhSkip::new(
+                dim,
+                config.fpfh_columns(),
+                input.gate_bound,
+                vb.pp("fpfh_skip"),
+            )?),
             _ => None,
         };
         Ok(Self { config: config.clone(), heads, fusion, fpfh_skip, device: vb.device().clone() })
     }
 
-    /// Columns the first fusion block reads: every head's descriptor, then the FPFH input.
+    /// Columns the first fusion block reads: every head's descriptor (none without a U-Net),
+    /// then the FPFH input.
     pub fn fusion_inputs(config: &ModelConfig) -> usize {
-        let fpfh = if config.fpfh_input.is_some() { FPFH_INPUT_DIM } else { 0 };
-        config.num_heads() * config.descriptor_dim + fpfh
+        let heads = if config.has_unet() { config.num_heads() } else { 0 };
+        heads * config.descriptor_dim + config.fpfh_columns()
     }
 
     /// The same weights on grids rescaled so that the finest is `finest_m` (see
@@ -190,9 +205,9 @@ impl MsSvConv {
     /// [`crate::Error::Input`] for an empty cloud or a non-finite point; engine errors (in
     /// training, a level with fewer than 2 voxels).
     pub fn forward_t(&self, clouds: &[&[Point3<f32>]], train: bool) -> Result<Tensor> {
-        let mut per_head = self
-            .config
-            .grid_sizes_m
+        let unet_grids =
+            if self.heads.is_empty() { &[][..] } else { &self.config.grid_sizes_m[..] };
+        let mut per_head = unet_grids
             .iter()
             .enumerate()
             .map(|(s, &grid_m)| {
@@ -205,14 +220,12 @@ impl MsSvConv {
             .collect::<Result<Vec<_>>>()?;
         let histograms = match &self.config.fpfh_input {
             Some(input) => {
-                let finest_m = self.config.grid_sizes_m[0];
-                let rows = clouds
-                    .par_iter()
-                    .map(|c| fpfh_input_rows(c, finest_m, input))
-                    .collect::<Result<Vec<_>>>()?
-                    .concat();
-                let n = rows.len() / FPFH_INPUT_DIM;
-                let histograms = Tensor::from_vec(rows, (n, FPFH_INPUT_DIM), &self.device)?;
+                let grids = if input.per_grid { self.config.num_heads() } else { 1 };
+                let per_grid = self.config.grid_sizes_m[..grids]
+                    .iter()
+                    .map(|&grid_m| self.fpfh_tensor(clouds, grid_m, input))
+                    .collect::<Result<Vec<_>>>()?;
+                let histograms = Tensor::cat(&per_grid, 1)?;
                 per_head.push(histograms.clone());
                 Some(histograms)
             }
@@ -225,6 +238,24 @@ impl MsSvConv {
             (Some(skip), Some(h)) => skip.forward(&h, &learned),
             _ => Ok(learned),
         }
+    }
+}
+
+impl MsSvConv {
+    /// Every cloud's FPFH input at `grid_m`: a `(Σ Nᵢ) × FPFH_INPUT_DIM` tensor.
+    fn fpfh_tensor(
+        &self,
+        clouds: &[&[Point3<f32>]],
+        grid_m: f64,
+        input: &crate::config::FpfhInput,
+    ) -> Result<Tensor> {
+        let rows = clouds
+            .par_iter()
+            .map(|c| fpfh_input_rows(c, grid_m, input))
+            .collect::<Result<Vec<_>>>()?
+            .concat();
+        let n = rows.len() / FPFH_INPUT_DIM;
+        Ok(Tensor::from_vec(rows, (n, FPFH_INPUT_DIM), &self.device)?)
     }
 }
 

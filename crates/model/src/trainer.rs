@@ -26,7 +26,6 @@ use serde::{Deserialize, Serialize};
 use crate::config::{FpfhInput, ModelConfig};
 use crate::error::{Error, Result};
 use crate::extractor::MsSvConvExtractor;
-use crate::fpfh_input::FPFH_INPUT_DIM;
 use crate::loss::{ContrastiveConfig, hardest_contrastive};
 use crate::model_file::{
     OPTIM_PREFIX, Provenance, load_into_varmap, read_model_file, varmap_tensors, write_model_file,
@@ -51,13 +50,14 @@ const FPFH_SKIP_PREFIX: &str = "fpfh_skip.";
 fn widen_for_fpfh_input(
     path: &Path,
     tensors: &mut std::collections::HashMap<String, Tensor>,
+    columns: usize,
     varmap: &VarMap,
 ) -> Result<()> {
     let weight = tensors.get(FUSION_IN_WEIGHT).ok_or_else(|| Error::WeightsMismatch {
         path: path.to_path_buf(),
         detail: format!("tensor {FUSION_IN_WEIGHT} is missing"),
     })?;
-    let widened = weight.pad_with_zeros(1, 0, FPFH_INPUT_DIM)?;
+    let widened = weight.pad_with_zeros(1, 0, columns)?;
     tensors.insert(FUSION_IN_WEIGHT.to_owned(), widened);
     let data = varmap.data().lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     for (name, var) in data.iter().filter(|(n, _)| n.starts_with(FPFH_SKIP_PREFIX)) {
@@ -234,7 +234,8 @@ impl Trainer {
     /// does until training moves them.
     ///
     /// # Errors
-    /// [`Error::Config`] if the file's network already reads FPFH; those of
+    /// [`Error::Config`] if the file's network already reads FPFH, or if `fpfh_input` is
+    /// [`FpfhInput::histogram_only`] (which keeps nothing of the file); those of
     /// [`Self::from_model_file`].
     pub fn adding_fpfh_input(
         path: &Path,
@@ -260,11 +261,19 @@ impl Trainer {
             if file.config.fpfh_input.is_some() {
                 return Err(Error::Config(format!("{} already reads FPFH inputs", path.display())));
             }
+            if input.histogram_only {
+                return Err(Error::Config(format!(
+                    "a histogram-only network keeps none of {}'s U-Net: train it from a \
+                     configuration instead",
+                    path.display()
+                )));
+            }
             model_config.fpfh_input = Some(input);
         }
         let mut trainer = Self::new(&model_config, config)?;
         if add_fpfh_input.is_some() {
-            widen_for_fpfh_input(path, &mut file.tensors, &trainer.varmap)?;
+            let columns = model_config.fpfh_columns();
+            widen_for_fpfh_input(path, &mut file.tensors, columns, &trainer.varmap)?;
         }
         load_into_varmap(path, &file, &trainer.varmap)?;
         trainer.provenance.notes.insert("parent_model".into(), path.display().to_string());

@@ -267,6 +267,80 @@ fn a_bounded_gate_keeps_the_descriptor_near_the_histogram() {
     assert!(free < bounded, "free gate {free} vs bounded {bounded}");
 }
 
+/// The histogram-only, multi-scale input of docs/model.md: the learned branch reads one
+/// FPFH per grid and nothing else.
+fn histogram_only_config() -> msreg_model::ModelConfig {
+    let input = FpfhInput {
+        skip: true,
+        interpolate: true,
+        per_grid: true,
+        histogram_only: true,
+        ..FpfhInput::default()
+    };
+    msreg_model::ModelConfig { fpfh_input: Some(input), ..tiny_config() }
+}
+
+#[test]
+fn a_histogram_only_network_has_no_unet_and_describes_a_turned_cloud_alike() {
+    let config = histogram_only_config();
+    assert_eq!(config.fpfh_columns(), 2 * msreg_model::fpfh_input::FPFH_INPUT_DIM);
+    let cloud = room_scan(0.08);
+    let mut trainer = Trainer::new(&config, quick_config(3)).unwrap();
+    trainer
+        .run(&OnePair(moved_copy_pair(&cloud)), &[], None, &AtomicBool::new(false), &mut |_| {})
+        .unwrap();
+    {
+        let data = trainer.varmap().data().lock().unwrap();
+        assert!(data.keys().all(|k| !k.starts_with("heads.")), "{:?}", data.keys());
+        assert_eq!(data["fusion.0.linear.weight"].as_tensor().dims(), [32, 2 * 33]);
+        let gate = data["fpfh_skip.gate"].as_tensor().to_vec1::<f32>().unwrap()[0];
+        assert!(gate != 0.0, "the learned branch is still shut after 3 steps");
+    }
+    // A quarter turn about z (exact in floating point) off the grid's lattice: the grids
+    // voxelise the turned cloud into the turned voxels, and every input is invariant, so
+    // the descriptors agree point for point up to rounding (a U-Net's would not).
+    let shift = nalgebra::Translation3::new(0.0123, 0.0371, 0.0057);
+    let placed = cloud.transformed(&shift.into());
+    let turned = msreg_geometry::PointCloud::new(
+        placed.positions().iter().map(|p| nalgebra::Point3::new(-p.y, p.x, p.z)).collect(),
+    );
+    let a = trainer.extractor().describe(&placed).unwrap();
+    let b = trainer.extractor().describe(&turned).unwrap();
+    let cosines: Vec<f32> = (0..placed.len())
+        .map(|i| a.row(i).iter().zip(b.row(i)).map(|(x, y)| x * y).sum::<f32>())
+        .collect();
+    let close = cosines.iter().filter(|&&c| c > 0.99).count();
+    assert!(close * 100 >= placed.len() * 98, "{close} of {} points within cos 0.99", placed.len());
+    // It keeps nothing of a U-Net model, so it is not grown from one.
+    let path = temp_path("histogram-only-parent");
+    Trainer::new(&tiny_config(), quick_config(1)).unwrap().save_model(&path).unwrap();
+    let input = histogram_only_config().fpfh_input.unwrap();
+    let grown = Trainer::adding_fpfh_input(&path, None, input, quick_config(1));
+    assert!(grown.unwrap_err().to_string().contains("histogram-only"));
+}
+
+#[test]
+fn per_grid_histograms_widen_the_input_and_start_as_the_finest() {
+    let cloud = room_scan(0.08);
+    let single = FpfhInput { skip: true, interpolate: true, ..FpfhInput::default() };
+    let describe = |input: FpfhInput| {
+        let config = msreg_model::ModelConfig { fpfh_input: Some(input), ..tiny_config() };
+        let trainer = Trainer::new(&config, quick_config(1)).unwrap();
+        let weight_dims = {
+            let data = trainer.varmap().data().lock().unwrap();
+            data["fusion.0.linear.weight"].as_tensor().dims().to_vec()
+        };
+        (trainer.extractor().describe(&cloud).unwrap(), weight_dims)
+    };
+    let (one, one_dims) = describe(single);
+    let (per_grid, per_grid_dims) = describe(FpfhInput { per_grid: true, ..single });
+    // Two heads of 32 columns, then one or two histograms.
+    assert_eq!(one_dims, [32, 2 * 32 + 33]);
+    assert_eq!(per_grid_dims, [32, 2 * 32 + 2 * 33]);
+    // With Δ and the gate at zero both describe with the finest histogram alone.
+    assert_eq!(one.as_slice(), per_grid.as_slice());
+}
+
 /// The largest magnitude in the first fusion block's FPFH columns.
 fn fusion_fpfh_columns(trainer: &Trainer) -> f32 {
     let data = trainer.varmap().data().lock().unwrap();

@@ -50,6 +50,8 @@ pub(crate) fn run(args: &ModelInfoArgs) -> anyhow::Result<ExitCode> {
         "descriptor_dim": config.descriptor_dim,
         "encoder_channels": channels.encoder,
         "decoder_channels": channels.decoder,
+        "unet": config.has_unet(),
+        "fpfh_input": config.fpfh_input,
         "provenance": provenance,
     });
     if args.json {
@@ -57,16 +59,23 @@ pub(crate) fn run(args: &ModelInfoArgs) -> anyhow::Result<ExitCode> {
     } else {
         println!("{}", config.name);
         println!("  parameters      {params}");
-        println!(
-            "  heads           {} ({} weights), grids {:?} m",
-            config.num_heads(),
-            if config.shared_weights { "shared" } else { "independent" },
-            config.grid_sizes_m
-        );
-        println!(
-            "  width           {} (encoder {:?}, decoder {})",
-            config.width, channels.encoder, channels.decoder
-        );
+        if config.has_unet() {
+            println!(
+                "  heads           {} ({} weights), grids {:?} m",
+                config.num_heads(),
+                if config.shared_weights { "shared" } else { "independent" },
+                config.grid_sizes_m
+            );
+            println!(
+                "  width           {} (encoder {:?}, decoder {})",
+                config.width, channels.encoder, channels.decoder
+            );
+        } else {
+            println!("  heads           none (histogram only), grids {:?} m", config.grid_sizes_m);
+        }
+        if let Some(input) = &config.fpfh_input {
+            println!("  fpfh input      {} columns, {input:?}", config.fpfh_columns());
+        }
         println!("  descriptor      {}-d", config.descriptor_dim);
         if let Some(p) = &report["provenance"].as_object() {
             println!("  provenance      {}", serde_json::Value::Object((*p).clone()));
