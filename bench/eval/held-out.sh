@@ -2,7 +2,8 @@
 # Held-out evaluation of issue #20 under a seeded SO(3) rotation of every source.
 # usage: bench/eval/held-out.sh BIN OUT METHOD...
 #   BIN: an xtask binary (target/release/xtask); OUT: the output folder;
-#   METHOD: fpfh | pretrained | indoor | object | FILE.safetensors (a model file).
+#   METHOD: fpfh | default (the default of --descriptor msvconv, held out) | pretrained |
+#   indoor | object | FILE.safetensors (a model file).
 # Models trained on none of the pairs run under --split (refused otherwise); the indoor and
 # object models, which trained on some of them, run without it and are marked transductive.
 set -u
@@ -13,7 +14,8 @@ for m in "$@"; do
   case $m in
     fpfh) L="--descriptor fpfh --estimator ransac"; LB="$L"; SPLIT="$S" ;;
     pretrained) L="--descriptor msvconv --model models/msvconv-pretrained-w025.safetensors --estimator teaser"; LB="$L"; SPLIT="$S" ;;
-    indoor) L="--descriptor msvconv --estimator teaser"; LB="$L"; SPLIT="" ;;
+    default) L="--descriptor msvconv --estimator teaser"; LB="$L"; SPLIT="$S" ;;
+    indoor) L="--descriptor msvconv --model models/msvconv-indoor-w025.safetensors --estimator teaser"; LB="$L"; SPLIT="" ;;
     object) L="--descriptor msvconv --model models/msvconv-object-fine-w025.safetensors --estimator teaser"; LB="$L"; SPLIT="" ;;
     *) L="--descriptor msvconv --model $m --estimator teaser"; LB="$L"; SPLIT="$S" ;;
   esac

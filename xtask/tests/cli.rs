@@ -271,11 +271,11 @@ fn register_with_a_learned_model_file() {
     assert_eq!(report["descriptor"], "msvconv");
     assert!((report["voxel_m"].as_f64().unwrap() - 0.05).abs() < 1e-6, "{report}");
     assert!(report["n_correspondences"].as_u64().unwrap() > 0);
-    // Without --model the shipped indoor model describes, on its own grids.
+    // Without --model the shipped general model describes, on its own grids.
     let report = register(&[]);
     assert_eq!(report["descriptor"], "msvconv");
     let shipped =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/msvconv-indoor-w025.safetensors");
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/msvconv-general-hist.safetensors");
     let (_, file) = msreg_model::MsSvConvExtractor::from_file(&shipped).unwrap();
     let finest = file.config.grid_sizes_m[0];
     assert!((report["voxel_m"].as_f64().unwrap() - finest).abs() < 1e-6, "{report}");
@@ -484,7 +484,7 @@ fn demo_registers_each_pair_with_the_shipped_model_and_fpfh() {
     }
     let n = pairs.len();
     assert!(stdout.contains(&format!("registered: fpfh {n}/{n}, msvconv ")), "{stdout}");
-    assert!(stdout.contains("msvconv-indoor-w025.safetensors"), "the shipped model by default");
+    assert!(stdout.contains("msvconv-general-hist.safetensors"), "the shipped model by default");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -73,7 +73,7 @@ fn the_shipped_model_is_looked_up_in_msreg_models_first() {
     let models = dir.join("models");
     std::fs::create_dir_all(&models).unwrap();
     // Not a model file: the error must name the one found under $MSREG_MODELS.
-    std::fs::write(models.join("msvconv-indoor-w025.safetensors"), b"not safetensors").unwrap();
+    std::fs::write(models.join("msvconv-general-hist.safetensors"), b"not safetensors").unwrap();
     let args = ["register", "src.ply", "tgt.ply", "--descriptor", "msvconv", "--json"];
     let o = msreg(&dir, &args, &[("MSREG_MODELS", &models)]);
     assert_eq!(o.status.code(), Some(2));

@@ -447,11 +447,7 @@ impl Trainer {
             let (epoch, plan) = self.batch_plan(self.step, source.len());
             let pairs = plan
                 .par_iter()
-                .map(|&(index, seed)| {
-                    source
-                        .pair(index, seed)
-                        .map_err(|e| Error::Training(format!("pair {index} (seed {seed}): {e}")))
-                })
+                .map(|&(index, seed)| draw_pair(source, index, seed))
                 .collect::<Result<Vec<_>>>()?;
             let report = self.train_step(&pairs, epoch)?;
             last_loss = Some(report.loss);
@@ -560,6 +556,38 @@ fn check_train_config(config: &TrainConfig) -> Result<()> {
 
 /// A seed for stream `stream` at position `k` of the run seeded `seed` (SplitMix64 finaliser:
 /// nearby inputs give unrelated outputs).
+/// Draws of one pair before the source's error ends the run: the pair's own seed, then
+/// seeds derived from it.
+const PAIR_DRAWS: u64 = 4;
+
+/// Pair `index` of `source` for `seed`, drawn again with seeds derived from `seed` (so a
+/// resumed run draws the same) when the source fails: a UDGE pair of a sparse scan can miss
+/// its floor of positive points for an unlucky seed (crops that overlap too little), and one
+/// such draw should not end hours of training. A source that fails for every draw (an
+/// unreadable scan) still ends it, with the last error.
+///
+/// # Errors
+/// [`Error::Training`] naming the pair, its seed and the source's error.
+fn draw_pair<S: PairSource>(source: &S, index: usize, seed: u64) -> Result<TrainingPair> {
+    let mut draw_seed = seed;
+    let mut draw = 0;
+    loop {
+        match source.pair(index, draw_seed) {
+            Ok(pair) => return Ok(pair),
+            Err(e) if draw + 1 < PAIR_DRAWS => {
+                tracing::warn!(index, seed = draw_seed, error = %e, "pair not drawn; drawing again");
+            }
+            Err(e) => {
+                return Err(Error::Training(format!(
+                    "pair {index} (seed {seed}, {PAIR_DRAWS} draws): {e}"
+                )));
+            }
+        }
+        draw += 1;
+        draw_seed = mix(seed, 4, draw);
+    }
+}
+
 fn mix(seed: u64, stream: u64, k: u64) -> u64 {
     let mut z = seed
         .wrapping_add(stream.wrapping_mul(0x9E37_79B9_7F4A_7C15))

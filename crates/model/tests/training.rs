@@ -29,6 +29,58 @@ impl PairSource for OnePair {
     }
 }
 
+/// One pair that the first `fails` draws do not give (as a UDGE crop that overlaps too
+/// little for an unlucky seed), the seeds it was asked for recorded.
+struct FlakyPair {
+    pair: TrainingPair,
+    fails: usize,
+    seeds: std::sync::Mutex<Vec<u64>>,
+}
+
+impl PairSource for FlakyPair {
+    type Error = std::io::Error;
+    fn len(&self) -> usize {
+        1
+    }
+    fn pair(&self, _: usize, seed: u64) -> Result<TrainingPair, Self::Error> {
+        let mut seeds = self.seeds.lock().unwrap();
+        seeds.push(seed);
+        if seeds.len() <= self.fails {
+            return Err(std::io::Error::other(format!(
+                "draw {} of seed {seed} failed",
+                seeds.len()
+            )));
+        }
+        Ok(self.pair.clone())
+    }
+}
+
+#[test]
+fn a_pair_that_fails_is_drawn_again_with_other_seeds_then_ends_the_run() {
+    let pair = moved_copy_pair(&room_scan(0.08));
+    let never_stop = AtomicBool::new(false);
+    let flaky = FlakyPair { pair: pair.clone(), fails: 3, seeds: Default::default() };
+    let mut trainer = Trainer::new(&tiny_config(), quick_config(1)).unwrap();
+    let summary = trainer.run(&flaky, &[], None, &never_stop, &mut |_| {}).unwrap();
+    assert_eq!(summary.steps, 1);
+    let seeds = flaky.seeds.lock().unwrap().clone();
+    assert_eq!(seeds.len(), 4);
+    let distinct: std::collections::HashSet<_> = seeds.iter().collect();
+    assert_eq!(distinct.len(), 4, "each draw has its own seed: {seeds:?}");
+    // The same draws again (a resumed run makes the same pairs).
+    let again = FlakyPair { pair: pair.clone(), fails: 3, seeds: Default::default() };
+    Trainer::new(&tiny_config(), quick_config(1))
+        .unwrap()
+        .run(&again, &[], None, &never_stop, &mut |_| {})
+        .unwrap();
+    assert_eq!(*again.seeds.lock().unwrap(), seeds);
+    // A source that never gives the pair ends the run with its error.
+    let broken = FlakyPair { pair, fails: usize::MAX, seeds: Default::default() };
+    let mut trainer = Trainer::new(&tiny_config(), quick_config(1)).unwrap();
+    let err = trainer.run(&broken, &[], None, &never_stop, &mut |_| {}).unwrap_err();
+    assert!(err.to_string().contains("4 draws") && err.to_string().contains("failed"), "{err}");
+}
+
 fn temp_path(name: &str) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("msreg-model-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

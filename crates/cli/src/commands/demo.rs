@@ -32,7 +32,7 @@ pub struct DemoArgs {
     /// Where to write the clouds (default: target/demo under the repository).
     #[arg(long)]
     out_dir: Option<PathBuf>,
-    /// The learned descriptor's model (default: the shipped indoor model).
+    /// The learned descriptor's model (default: the shipped general model).
     #[arg(long)]
     model: Option<PathBuf>,
     /// The robust estimator of both methods (default: TEASER for the learned descriptor,

@@ -47,11 +47,12 @@ impl PresetArg {
     }
 }
 
-/// The shipped indoor model (pre-trained on synthetic shapes, UDGE-transferred to indoor
-/// RGB-D scans; docs/MODELS.md): what `--descriptor msvconv` uses without `--model`.
-pub(crate) const DEFAULT_MODEL: &str = "msvconv-indoor-w025.safetensors";
+/// The shipped general model (learned on rotation-invariant multi-scale FPFH inputs, held out
+/// on every pair of docs/RESULTS.md; docs/MODELS.md, run H): what `--descriptor msvconv` uses
+/// without `--model`, for rooms, objects and outdoor scans at the user's `--voxel`.
+pub(crate) const DEFAULT_MODEL: &str = "msvconv-general-hist.safetensors";
 
-/// `--model`, or the shipped indoor model from the first of these folders that has it
+/// `--model`, or the shipped general model from the first of these folders that has it
 /// (README, "Installing the msreg command"):
 /// 1. `$MSREG_MODELS`;
 /// 2. `share/msreg/models` beside the binary's `bin/` folder (an install prefix);

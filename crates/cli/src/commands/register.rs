@@ -33,7 +33,7 @@ pub struct RegisterArgs {
     #[arg(long, value_enum, default_value_t = DescriptorKind::Fpfh)]
     descriptor: DescriptorKind,
     /// MS-SVConv model file (safetensors written by msreg), for `--descriptor msvconv`
-    /// (default: the shipped indoor model, models/msvconv-indoor-w025.safetensors).
+    /// (default: the shipped general model, models/msvconv-general-hist.safetensors).
     #[arg(long)]
     model: Option<PathBuf>,
     /// Robust estimator.
