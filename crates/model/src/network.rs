@@ -10,7 +10,7 @@ use nalgebra::Point3;
 
 use rayon::prelude::*;
 
-use crate::config::ModelConfig;
+use crate::config::{FpfhInput, ModelConfig};
 use crate::error::Result;
 use crate::fpfh_input::{FPFH_INPUT_DIM, fpfh_input_rows};
 use crate::unet::SparseUnet;
@@ -239,15 +239,13 @@ impl MsSvConv {
             _ => Ok(learned),
         }
     }
-}
 
-impl MsSvConv {
     /// Every cloud's FPFH input at `grid_m`: a `(Σ Nᵢ) × FPFH_INPUT_DIM` tensor.
     fn fpfh_tensor(
         &self,
         clouds: &[&[Point3<f32>]],
         grid_m: f64,
-        input: &crate::config::FpfhInput,
+        input: &FpfhInput,
     ) -> Result<Tensor> {
         let rows = clouds
             .par_iter()
