@@ -206,7 +206,7 @@ impl MsSvConv {
     /// training, a level with fewer than 2 voxels).
     pub fn forward_t(&self, clouds: &[&[Point3<f32>]], train: bool) -> Result<Tensor> {
         let unet_grids =
-            if self.heads.is_empty() { &[][..] } else { &self.config.grid_sizes_m[..] };
+            if self.config.has_unet() { &self.config.grid_sizes_m[..] } else { &[][..] };
         let mut per_head = unet_grids
             .iter()
             .enumerate()

@@ -554,11 +554,11 @@ fn check_train_config(config: &TrainConfig) -> Result<()> {
     Ok(())
 }
 
-/// A seed for stream `stream` at position `k` of the run seeded `seed` (SplitMix64 finaliser:
-/// nearby inputs give unrelated outputs).
 /// Draws of one pair before the source's error ends the run: the pair's own seed, then
 /// seeds derived from it.
 const PAIR_DRAWS: u64 = 4;
+/// The `mix` stream of those derived seeds.
+const PAIR_DRAW_STREAM: u64 = 4;
 
 /// Pair `index` of `source` for `seed`, drawn again with seeds derived from `seed` (so a
 /// resumed run draws the same) when the source fails: a UDGE pair of a sparse scan can miss
@@ -567,27 +567,24 @@ const PAIR_DRAWS: u64 = 4;
 /// unreadable scan) still ends it, with the last error.
 ///
 /// # Errors
-/// [`Error::Training`] naming the pair, its seed and the source's error.
+/// [`Error::Training`] naming the pair, its seed and the source's last error.
 fn draw_pair<S: PairSource>(source: &S, index: usize, seed: u64) -> Result<TrainingPair> {
-    let mut draw_seed = seed;
-    let mut draw = 0;
-    loop {
+    let mut last_error = String::new();
+    for draw in 0..PAIR_DRAWS {
+        let draw_seed = if draw == 0 { seed } else { mix(seed, PAIR_DRAW_STREAM, draw) };
         match source.pair(index, draw_seed) {
             Ok(pair) => return Ok(pair),
-            Err(e) if draw + 1 < PAIR_DRAWS => {
-                tracing::warn!(index, seed = draw_seed, error = %e, "pair not drawn; drawing again");
-            }
             Err(e) => {
-                return Err(Error::Training(format!(
-                    "pair {index} (seed {seed}, {PAIR_DRAWS} draws): {e}"
-                )));
+                tracing::warn!(index, seed = draw_seed, error = %e, "pair not drawn");
+                last_error = e.to_string();
             }
         }
-        draw += 1;
-        draw_seed = mix(seed, 4, draw);
     }
+    Err(Error::Training(format!("pair {index} (seed {seed}, {PAIR_DRAWS} draws): {last_error}")))
 }
 
+/// A seed for stream `stream` at position `k` of the run seeded `seed` (SplitMix64 finaliser:
+/// nearby inputs give unrelated outputs).
 fn mix(seed: u64, stream: u64, k: u64) -> u64 {
     let mut z = seed
         .wrapping_add(stream.wrapping_mul(0x9E37_79B9_7F4A_7C15))
