@@ -1,7 +1,7 @@
 //! # msreg-cli
 //!
 //! The user's commands — `register`, `eval`, `demo`, `model-info`, `udge-preview`, `train`,
-//! `pretrain`, `udge` — as one clap [`Command`] enum and [`run`], shared by the installable
+//! `pretrain`, `udge`, `simulate-scans` — as one clap [`Command`] enum and [`run`], shared by the installable
 //! `msreg` binary (`cargo install --path crates/cli`) and by `cargo xtask`, which adds the
 //! repository's own tasks (benchmarks against peers, fixtures). Same flags, same JSON, same
 //! exit codes through either.
@@ -24,6 +24,7 @@ pub use commands::eval::EvalArgs;
 pub use commands::model_info::ModelInfoArgs;
 pub use commands::pretrain::PretrainArgs;
 pub use commands::register::RegisterArgs;
+pub use commands::simulate_scans::SimulateScansArgs;
 pub use commands::train::TrainArgs;
 pub use commands::udge::UdgeArgs;
 pub use commands::udge_preview::UdgePreviewArgs;
@@ -54,6 +55,9 @@ pub enum Command {
     /// Print a model configuration's (or model file's) architecture, parameter count and
     /// provenance.
     ModelInfo(ModelInfoArgs),
+    /// Write turntable range scans of a mesh by a simulated depth camera, with their exact
+    /// poses, as `eval --dataset scans` reads them.
+    SimulateScans(SimulateScansArgs),
 }
 
 impl Command {
@@ -79,6 +83,7 @@ pub fn run(command: &Command) -> anyhow::Result<ExitCode> {
         Command::Pretrain(args) => commands::pretrain::run(args),
         Command::Udge(args) => commands::udge::run(args),
         Command::UdgePreview(args) => commands::udge_preview::run(args),
+        Command::SimulateScans(args) => commands::simulate_scans::run(args),
     }
 }
 

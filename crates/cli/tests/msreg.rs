@@ -86,9 +86,17 @@ fn the_shipped_model_is_looked_up_in_msreg_models_first() {
 fn help_lists_every_user_command() {
     let o = msreg(&std::env::temp_dir(), &["--help"], &[]);
     let help = String::from_utf8_lossy(&o.stdout);
-    for command in
-        ["register", "eval", "demo", "model-info", "udge-preview", "train", "pretrain", "udge"]
-    {
+    for command in [
+        "register",
+        "eval",
+        "demo",
+        "model-info",
+        "udge-preview",
+        "train",
+        "pretrain",
+        "udge",
+        "simulate-scans",
+    ] {
         assert!(help.contains(command), "{command}: {help}");
     }
     assert!(!help.contains("fixtures"), "repository tasks stay in cargo xtask: {help}");
@@ -141,7 +149,11 @@ fn register_knn_gives_the_estimator_more_matches_than_the_mutual_test() {
 fn room_objects_and_the_laser_need_simulated_rooms() {
     let dir = scratch("laser-without-rooms");
     write_pair(&dir);
-    for extra in [&["--simulated-laser", "0.5"][..], &["--simulated-meshes", "m.off"]] {
+    for extra in [
+        &["--simulated-laser", "0.5"][..],
+        &["--simulated-meshes", "m.off"],
+        &["--simulated-objects", "0.5"],
+    ] {
         let mut args =
             vec!["udge", "--model", "m.safetensors", "--preset", "3dmatch", "--scans", "src.ply"];
         args.extend_from_slice(&["--steps", "1", "--out", "out.safetensors"]);
@@ -151,6 +163,67 @@ fn room_objects_and_the_laser_need_simulated_rooms() {
         let stderr = String::from_utf8_lossy(&o.stderr);
         assert!(stderr.contains("give --simulated-rooms N too"), "{extra:?}: {stderr}");
     }
+}
+
+#[test]
+fn simulated_turntable_scans_lie_on_the_mesh_under_their_poses() {
+    let dir = scratch("simulate-scans");
+    // A unit cube as an OFF mesh: 8 corners, 12 triangles.
+    let mut off = String::from("OFF\n8 12 0\n");
+    for i in 0..8 {
+        off.push_str(&format!("{} {} {}\n", i & 1, (i >> 1) & 1, i >> 2));
+    }
+    for [a, b, c] in [
+        [0, 2, 1],
+        [1, 2, 3],
+        [4, 5, 6],
+        [5, 7, 6],
+        [0, 1, 4],
+        [1, 5, 4],
+        [2, 6, 3],
+        [3, 6, 7],
+        [0, 4, 2],
+        [2, 4, 6],
+        [1, 3, 5],
+        [3, 7, 5],
+    ] {
+        off.push_str(&format!("3 {a} {b} {c}\n"));
+    }
+    std::fs::write(dir.join("cube.off"), off).unwrap();
+    let args = [
+        "simulate-scans",
+        "cube.off",
+        "--out",
+        "scans",
+        "--views",
+        "3",
+        "--step-deg",
+        "60",
+        "--diagonal-m",
+        "0.5",
+        "--resolution",
+        "80",
+        "60",
+    ];
+    let o = msreg(&dir, &args, &[]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let poses = msreg_io::read_named_poses(&dir.join("scans/poses_world_from_scan.txt")).unwrap();
+    let names: Vec<&str> = poses.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, ["view_000.ply", "view_001.ply", "view_002.ply"]);
+    // The cube of side 0.5/√3 centred on the origin: under its pose every point of a view
+    // is on the surface (up to the 0.2 mm range noise).
+    let half_side = 0.25 / 3f64.sqrt();
+    for (name, pose) in &poses {
+        let scan = msreg_io::read_cloud(&dir.join("scans").join(name)).unwrap();
+        assert!(scan.len() > 100, "{name}: {} points", scan.len());
+        for i in 0..scan.len() {
+            let w = pose * scan.position_f64(i);
+            assert!((w.coords.abs().max() - half_side).abs() < 2e-3, "{name}: {w:?}");
+        }
+    }
+    let o = msreg(&dir, &["simulate-scans", "cube.off", "--out", "none", "--views", "0"], &[]);
+    assert_eq!(o.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

@@ -33,6 +33,25 @@ pub trait DescriptorExtractor {
     /// When the cloud is unusable for this descriptor (too few points, missing normals that
     /// cannot be estimated).
     fn describe(&self, cloud: &PointCloud) -> Result<Descriptors, Self::Error>;
+
+    /// The descriptors of the points `at` of `cloud` (indices; row `k` for point `at[k]`),
+    /// computed without describing the others, when this extractor can: each row is then
+    /// what [`DescriptorExtractor::describe`] gives that point (up to rounding). `None` (the
+    /// default) when it describes whole clouds only, as a network whose descriptor of a
+    /// point depends on all the others; the caller then describes the cloud and selects.
+    /// Callers that describe many points and match few (the learned pipeline matches one
+    /// point per FPFH voxel of its base grid) save the rest.
+    ///
+    /// # Errors
+    /// As [`DescriptorExtractor::describe`], and for an index past the cloud.
+    fn describe_points(
+        &self,
+        cloud: &PointCloud,
+        at: &[u32],
+    ) -> Option<Result<Descriptors, Self::Error>> {
+        let _ = (cloud, at);
+        None
+    }
 }
 
 /// Matches source descriptors to target descriptors.

@@ -3,7 +3,8 @@
 //!
 //! A scene is a room (the inside of an axis-aligned box: floor, ceiling, four walls) furnished
 //! with boxes rotated about the vertical axis, vertical cylinders and, optionally, triangle
-//! meshes placed on the floor ([`IndoorScene::place_meshes`]). Two sensors cast one ray per
+//! meshes placed on the floor ([`IndoorScene::place_meshes`]); an [`ObjectScene`] is one mesh
+//! alone in space, as a turntable scanner sees an object. Two sensors cast one ray per
 //! sample and keep the nearest hit, with Gaussian range noise: a pinhole depth camera
 //! (camera frame: x right, y down, z forward) and a spinning multi-beam laser scanner (sensor
 //! frame: x forward, z up), whose rings give the banded density of outdoor scans.
@@ -151,19 +152,12 @@ impl IndoorScene {
         let room = self.room_size_m;
         for _ in 0..count {
             let mesh = Arc::clone(&library[rng.random_range(0..library.len())]);
-            let (lo, hi) = mesh.bounds();
-            let diagonal = (hi - lo).norm();
-            if !(diagonal.is_finite() && diagonal > 0.0) {
-                return Err(Error::InvalidParameter {
-                    op: "IndoorScene::place_meshes",
-                    name: "mesh",
-                    value: format!("bounding box {lo:?} – {hi:?}"),
-                    reason: "a placed mesh needs an extent",
-                });
-            }
-            let scale = rng.random_range(diagonal_m.clone()) / diagonal;
+            let (scale, centre) = scale_to_diagonal(
+                &mesh,
+                rng.random_range(diagonal_m.clone()),
+                "IndoorScene::place_meshes",
+            )?;
             let rotation = random_rotation(&mut rng);
-            let centre = Point3::from((lo.coords + hi.coords) / 2.0);
             let lowest = mesh
                 .vertices()
                 .map(|p| (rotation * ((p - centre) * scale)).z)
@@ -180,8 +174,15 @@ impl IndoorScene {
         }
         Ok(())
     }
+}
 
+/// What a sensor's rays can hit: a scene in world coordinates, metres.
+pub trait Scene: Sync {
     /// Distance along the unit ray `(origin, dir)` to the nearest surface, if any.
+    fn cast(&self, origin: &Point3<f64>, dir: &Vector3<f64>) -> Option<f64>;
+}
+
+impl Scene for IndoorScene {
     fn cast(&self, origin: &Point3<f64>, dir: &Vector3<f64>) -> Option<f64> {
         let mut best = room_interior_hit(&self.room_size_m, origin, dir);
         for b in &self.boxes {
@@ -195,6 +196,68 @@ impl IndoorScene {
         }
         best
     }
+}
+
+/// One mesh alone in space, its bounding box centred on the world origin: what a turntable
+/// scanner sees of an object (no floor, no walls).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectScene {
+    /// The object.
+    pub object: SceneMesh,
+}
+
+impl ObjectScene {
+    /// `mesh` turned by `rotation` and scaled so that its bounding box's diagonal is
+    /// `diagonal_m`, the box's centre at the origin.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for a diagonal that is not positive and finite, or a mesh
+    /// whose bounding box has no extent.
+    pub fn centred(
+        mesh: Arc<MeshBvh>,
+        diagonal_m: f64,
+        rotation: UnitQuaternion<f64>,
+    ) -> Result<Self> {
+        if !(diagonal_m.is_finite() && diagonal_m > 0.0) {
+            return Err(Error::InvalidParameter {
+                op: "ObjectScene::centred",
+                name: "diagonal_m",
+                value: diagonal_m.to_string(),
+                reason: "must be positive and finite",
+            });
+        }
+        let (scale, centre) = scale_to_diagonal(&mesh, diagonal_m, "ObjectScene::centred")?;
+        // world = R·(s·(p − c)) = R·(s·p) − R·(s·c).
+        let translation = -(rotation * (centre.coords * scale));
+        let pose = Isometry3::from_parts(Translation3::from(translation), rotation);
+        Ok(Self { object: SceneMesh { mesh, scale, pose } })
+    }
+}
+
+impl Scene for ObjectScene {
+    fn cast(&self, origin: &Point3<f64>, dir: &Vector3<f64>) -> Option<f64> {
+        self.object.cast(origin, dir)
+    }
+}
+
+/// The scale that gives `mesh`'s bounding box a diagonal of `diagonal_m`, and the box's
+/// centre in the mesh's frame.
+fn scale_to_diagonal(
+    mesh: &MeshBvh,
+    diagonal_m: f64,
+    op: &'static str,
+) -> Result<(f64, Point3<f64>)> {
+    let (lo, hi) = mesh.bounds();
+    let diagonal = (hi - lo).norm();
+    if !(diagonal.is_finite() && diagonal > 0.0) {
+        return Err(Error::InvalidParameter {
+            op,
+            name: "mesh",
+            value: format!("bounding box {lo:?} – {hi:?}"),
+            reason: "a placed mesh needs an extent",
+        });
+    }
+    Ok((diagonal_m / diagonal, Point3::from((lo.coords + hi.coords) / 2.0)))
 }
 
 fn nearer(a: Option<f64>, b: Option<f64>) -> Option<f64> {
@@ -304,7 +367,7 @@ impl DepthCamera {
     /// [`Error::TooFewPoints`] if nothing is in view.
     pub fn scan(
         &self,
-        scene: &IndoorScene,
+        scene: &impl Scene,
         t_world_from_camera: &Isometry3<f64>,
         seed: u64,
     ) -> Result<PointCloud> {
@@ -364,7 +427,7 @@ impl LaserScanner {
     /// (−90°, 90°) or decreasing; [`Error::TooFewPoints`] if nothing is in range.
     pub fn scan(
         &self,
-        scene: &IndoorScene,
+        scene: &impl Scene,
         t_world_from_sensor: &Isometry3<f64>,
         seed: u64,
     ) -> Result<PointCloud> {
@@ -402,7 +465,7 @@ impl SensorRays<'_> {
     /// sensor frame.
     fn scan(
         &self,
-        scene: &IndoorScene,
+        scene: &impl Scene,
         t_world_from_sensor: &Isometry3<f64>,
         max_range_m: f64,
         range_noise_m: f64,
@@ -448,6 +511,52 @@ pub fn look_at(eye: Point3<f64>, target: Point3<f64>) -> Isometry3<f64> {
     let y = z.cross(&x);
     let r = Rotation3::from_basis_unchecked(&[x, y, z]);
     Isometry3::from_parts(Translation3::from(eye.coords), UnitQuaternion::from_rotation_matrix(&r))
+}
+
+/// `views` scans of `scene` by `camera` as a turntable scanner takes them: viewpoint `k` at
+/// `distance_m` from the origin and `elevation_deg` above the horizontal plane, turned
+/// `k · step_deg` about the vertical (z) axis, looking at the origin. Each scan is in its
+/// camera frame, with the camera's pose in the world (`world = pose · scan`); scan `k` gets
+/// the noise seed `seed + k`.
+///
+/// # Errors
+/// [`Error::InvalidParameter`] for no view, a distance that is not positive and finite, or
+/// an elevation outside (−90°, 90°); the camera's errors (a view that sees nothing).
+pub fn turntable_scans(
+    scene: &impl Scene,
+    camera: &DepthCamera,
+    views: usize,
+    distance_m: f64,
+    elevation_deg: f64,
+    step_deg: f64,
+    seed: u64,
+) -> Result<Vec<(PointCloud, Isometry3<f64>)>> {
+    let geometry_ok = views > 0
+        && distance_m.is_finite()
+        && distance_m > 0.0
+        && elevation_deg.abs() < 90.0
+        && step_deg.is_finite();
+    if !geometry_ok {
+        return Err(Error::InvalidParameter {
+            op: "turntable_scans",
+            name: "views / distance_m / elevation_deg / step_deg",
+            value: format!("{views} / {distance_m} / {elevation_deg} / {step_deg}"),
+            reason: "needs a view, a positive distance, an elevation within (-90, 90) and a finite step",
+        });
+    }
+    let elevation = elevation_deg.to_radians();
+    (0..views)
+        .map(|k| {
+            let azimuth = (k as f64 * step_deg).to_radians();
+            let eye = Point3::new(
+                distance_m * elevation.cos() * azimuth.cos(),
+                distance_m * elevation.cos() * azimuth.sin(),
+                distance_m * elevation.sin(),
+            );
+            let pose = look_at(eye, Point3::origin());
+            Ok((camera.scan(scene, &pose, seed.wrapping_add(k as u64))?, pose))
+        })
+        .collect()
 }
 
 /// A uniformly random rotation (Shoemake's method) from `rng`.
@@ -605,6 +714,47 @@ mod tests {
         assert_eq!(laser.scan(&scene, &pose, 5).unwrap(), cloud);
         let bad = LaserScanner { elevation_deg: [10.0, -10.0], ..laser };
         assert!(bad.scan(&scene, &pose, 5).is_err());
+    }
+
+    #[test]
+    fn an_object_scene_is_the_centred_mesh_alone() {
+        let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.3);
+        let scene = ObjectScene::centred(cube_mesh(), 2.0, turn).unwrap();
+        let side = 2.0 / 3f64.sqrt();
+        // Straight down onto the centre: the top face, half a side above the origin.
+        let t = scene.cast(&Point3::new(0.0, 0.0, 5.0), &-Vector3::z()).unwrap();
+        assert!((t - (5.0 - side / 2.0)).abs() < 1e-9, "{t}");
+        // Nothing else is there: a ray that misses the cube hits nothing.
+        assert!(scene.cast(&Point3::new(3.0, 0.0, 5.0), &-Vector3::z()).is_none());
+        assert!(ObjectScene::centred(cube_mesh(), 0.0, turn).is_err());
+        assert!(ObjectScene::centred(cube_mesh(), f64::NAN, turn).is_err());
+    }
+
+    #[test]
+    fn turntable_scans_see_the_object_from_turning_viewpoints() {
+        let scene = ObjectScene::centred(cube_mesh(), 1.0, UnitQuaternion::identity()).unwrap();
+        let camera = DepthCamera { resolution: [80, 60], ..DepthCamera::kinect_like() };
+        let scans = turntable_scans(&scene, &camera, 3, 2.0, 20.0, 45.0, 7).unwrap();
+        assert_eq!(scans.len(), 3);
+        let half_side = 0.5 / 3f64.sqrt();
+        for (k, (scan, pose)) in scans.iter().enumerate() {
+            // In the world every point lies on the cube (up to the 3 mm range noise).
+            for p in scan.positions() {
+                let w = pose * p.cast::<f64>();
+                let inf_norm = w.coords.abs().max();
+                assert!((inf_norm - half_side).abs() < 0.02, "{w:?} off the cube");
+            }
+            let azimuth = pose.translation.vector.y.atan2(pose.translation.vector.x);
+            let expected = (45.0 * k as f64).to_radians();
+            assert!((azimuth - expected).abs() < 1e-9, "view {k} at {azimuth} rad");
+            assert!((pose.translation.vector.norm() - 2.0).abs() < 1e-9);
+        }
+        assert_ne!(scans[0].0, scans[1].0);
+        let again = turntable_scans(&scene, &camera, 3, 2.0, 20.0, 45.0, 7).unwrap();
+        assert_eq!(again[2].0, scans[2].0);
+        assert!(turntable_scans(&scene, &camera, 0, 2.0, 20.0, 45.0, 7).is_err());
+        assert!(turntable_scans(&scene, &camera, 1, 2.0, 90.0, 45.0, 7).is_err());
+        assert!(turntable_scans(&scene, &camera, 1, -1.0, 0.0, 45.0, 7).is_err());
     }
 
     #[test]

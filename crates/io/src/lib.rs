@@ -44,8 +44,8 @@ pub use error::{Error, Result};
 pub use mesh::TriangleMesh;
 pub use ply_write::write_ply;
 pub use pose::{
-    parse_named_poses, parse_pose_list_csv, parse_transform, read_named_poses, read_pose_list_csv,
-    read_transform,
+    format_named_poses, parse_named_poses, parse_pose_list_csv, parse_transform, read_named_poses,
+    read_pose_list_csv, read_transform, write_named_poses,
 };
 pub use sample::sample_surface;
 

@@ -58,7 +58,7 @@ fn encode(cloud: &PointCloud) -> Vec<u8> {
 }
 
 /// Writes `bytes` to `path` through a temporary sibling and a rename.
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     // Unique per process and call, so concurrent writers never share a temporary file.
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let io = |p: &Path, source| Error::Io { path: p.to_path_buf(), source };

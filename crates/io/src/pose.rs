@@ -129,6 +129,48 @@ pub fn read_named_poses(path: &Path) -> Result<Vec<(String, Isometry3<f64>)>> {
     parse_named_poses(&read_text(path)?, &path.display().to_string())
 }
 
+/// A named pose list in the layout [`parse_named_poses`] reads: per pose its name on one
+/// line, then the four rows of its 4×4 matrix, each number in the shortest form that reads
+/// back to the same `f64`.
+///
+/// # Errors
+/// [`Error::Parse`] for a name that is empty, spans lines, or reads as a matrix row (it
+/// would not parse back).
+pub fn format_named_poses(poses: &[(String, Isometry3<f64>)]) -> Result<String> {
+    let mut text = String::new();
+    for (pose_name, pose) in poses {
+        let bad_name = pose_name.trim().is_empty()
+            || pose_name.trim() != pose_name
+            || pose_name.contains('\n')
+            || pose_name.starts_with('#')
+            || numbers(pose_name).all(|t| t.parse::<f64>().is_ok());
+        if bad_name {
+            return Err(parse_error(
+                "named poses",
+                format!("`{pose_name}` cannot be a pose name: it would not read back"),
+            ));
+        }
+        text.push_str(pose_name);
+        text.push('\n');
+        let m = pose.to_homogeneous();
+        for r in 0..4 {
+            let row: Vec<String> = (0..4).map(|c| format!("{:?}", m[(r, c)])).collect();
+            text.push_str(&row.join(" "));
+            text.push('\n');
+        }
+    }
+    Ok(text)
+}
+
+/// Writes a named pose list file ([`format_named_poses`]), atomically as
+/// [`crate::write_ply`] does.
+///
+/// # Errors
+/// As [`format_named_poses`]; [`Error::Io`] if the file cannot be written.
+pub fn write_named_poses(path: &Path, poses: &[(String, Isometry3<f64>)]) -> Result<()> {
+    crate::ply_write::write_atomic(path, format_named_poses(poses)?.as_bytes())
+}
+
 /// Parses libpointmatcher's pose list CSV (`carCloudList.csv`): a header
 /// `reading, gT00, gT01, ..., gT33`, then per row a file name and the 16 entries of its 4×4
 /// ground-truth matrix; the entries are matched to the header by name, so any column order
@@ -208,6 +250,31 @@ mod tests {
 
     use super::*;
     use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
+
+    #[test]
+    fn named_poses_read_back() {
+        let turn = nalgebra::UnitQuaternion::from_euler_angles(0.1, -0.7, 2.9);
+        let poses = vec![
+            ("view_000.ply".to_string(), Isometry3::identity()),
+            (
+                "view_045.ply".to_string(),
+                Isometry3::from_parts(Vector3::new(0.3, -1e-7, 2.0).into(), turn),
+            ),
+        ];
+        let text = format_named_poses(&poses).unwrap();
+        let back = parse_named_poses(&text, "t").unwrap();
+        assert_eq!(back.len(), 2);
+        for ((n0, p0), (n1, p1)) in poses.iter().zip(&back) {
+            assert_eq!(n0, n1);
+            // The numbers read back exactly; the rotation is then re-orthonormalised.
+            let gap = (p0.to_homogeneous() - p1.to_homogeneous()).abs().max();
+            assert!(gap < 1e-12, "{n0}: {gap}");
+        }
+        for bad in ["", "1 2 3", "two\nlines", " padded", "#comment"] {
+            let list = [(bad.to_string(), Isometry3::identity())];
+            assert!(format_named_poses(&list).is_err(), "`{bad}` accepted as a name");
+        }
+    }
 
     #[test]
     fn parses_whitespace_comma_and_comment_forms() {

@@ -59,8 +59,28 @@ impl DescriptorExtractor for MsSvConvExtractor {
             return Err(Error::Input("cannot describe an empty cloud".into()));
         }
         let features = self.model.forward_t(&[cloud.positions()], false)?;
-        let dim = features.dims2()?.1;
-        let data = features.flatten_all()?.to_vec1::<f32>()?;
-        Ok(Descriptors::new(dim, data)?)
+        to_descriptors(&features)
     }
+
+    /// A model without a U-Net describes each point from its own FPFH inputs, so it
+    /// describes the points asked for only; one with a U-Net answers `None`.
+    ///
+    /// # Errors
+    /// [`Error::Input`] for an empty cloud, a non-finite point or an index past the cloud.
+    fn describe_points(&self, cloud: &PointCloud, at: &[u32]) -> Option<Result<Descriptors>> {
+        if self.model.config().has_unet() {
+            return None;
+        }
+        if cloud.is_empty() {
+            return Some(Err(Error::Input("cannot describe an empty cloud".into())));
+        }
+        Some(self.model.forward_at(cloud.positions(), at).and_then(|f| to_descriptors(&f)))
+    }
+}
+
+/// The rows of an `N × dim` feature tensor as descriptors.
+fn to_descriptors(features: &candle_core::Tensor) -> Result<Descriptors> {
+    let dim = features.dims2()?.1;
+    let data = features.flatten_all()?.to_vec1::<f32>()?;
+    Ok(Descriptors::new(dim, data)?)
 }

@@ -42,6 +42,34 @@ pub fn fpfh_input_rows(
     finest_grid_m: f64,
     input: &FpfhInput,
 ) -> Result<Vec<f32>> {
+    rows_at(points, None, finest_grid_m, input)
+}
+
+/// The rows [`fpfh_input_rows`] gives the points `at` of `points` (indices; row `k` for
+/// point `at[k]`), without computing the others': the histograms still come from the whole
+/// cloud, so each row equals that point's row of [`fpfh_input_rows`].
+///
+/// # Errors
+/// As [`fpfh_input_rows`]; [`Error::Input`] for an index past the cloud.
+pub fn fpfh_input_rows_at(
+    points: &[Point3<f32>],
+    at: &[u32],
+    finest_grid_m: f64,
+    input: &FpfhInput,
+) -> Result<Vec<f32>> {
+    if let Some(&bad) = at.iter().find(|&&i| i as usize >= points.len()) {
+        return Err(Error::Input(format!("point {bad} of a cloud of {}", points.len())));
+    }
+    rows_at(points, Some(at), finest_grid_m, input)
+}
+
+/// The rows of every point (`at` = `None`) or of the points `at`, which are in range.
+fn rows_at(
+    points: &[Point3<f32>],
+    at: Option<&[u32]>,
+    finest_grid_m: f64,
+    input: &FpfhInput,
+) -> Result<Vec<f32>> {
     if points.is_empty() {
         return Err(Error::Input("cannot compute FPFH inputs of an empty cloud".into()));
     }
@@ -68,13 +96,17 @@ pub fn fpfh_input_rows(
     let histograms = compute_fpfh(&coarse.with_normals(normals)?, &fpfh_config)?;
     let voxel_rows: Vec<[f32; FPFH_INPUT_DIM]> =
         (0..histograms.len()).map(|v| hellinger(histograms.row(v))).collect();
-    if !input.interpolate {
-        return Ok(voxelized.point_to_voxel.iter().flat_map(|&v| voxel_rows[v as usize]).collect());
-    }
-    Ok(points
-        .par_iter()
-        .flat_map_iter(|p| blend(&tree.nearest_k(p, BLEND_NEIGHBORS), &voxel_rows, voxel_m))
-        .collect())
+    let row_of = |i: usize| {
+        if input.interpolate {
+            blend(&tree.nearest_k(&points[i], BLEND_NEIGHBORS), &voxel_rows, voxel_m)
+        } else {
+            voxel_rows[voxelized.point_to_voxel[i] as usize]
+        }
+    };
+    Ok(match at {
+        None => (0..points.len()).into_par_iter().flat_map_iter(row_of).collect(),
+        Some(at) => at.par_iter().flat_map_iter(|&i| row_of(i as usize)).collect(),
+    })
 }
 
 /// The inverse-distance blend of `neighbors`' rows, unit length (zero stays zero).

@@ -11,8 +11,8 @@ use nalgebra::Point3;
 use rayon::prelude::*;
 
 use crate::config::{FpfhInput, ModelConfig};
-use crate::error::Result;
-use crate::fpfh_input::{FPFH_INPUT_DIM, fpfh_input_rows};
+use crate::error::{Error, Result};
+use crate::fpfh_input::{FPFH_INPUT_DIM, fpfh_input_rows, fpfh_input_rows_at};
 use crate::unet::SparseUnet;
 use crate::voxelize::voxelize_batch;
 
@@ -231,11 +231,50 @@ impl MsSvConv {
             }
             None => None,
         };
-        let x = Tensor::cat(&per_head, 1)?;
+        self.fuse(&per_head, histograms.as_ref(), train)
+    }
+
+    /// Descriptors of the points `at` of `cloud` (indices; row `k` for point `at[k]`) for a
+    /// model without a U-Net, whose descriptor of a point reads that point's FPFH input
+    /// only: each row is that point's row of [`MsSvConv::forward_t`] in evaluation mode, up
+    /// to the rounding of a matrix product over fewer rows.
+    ///
+    /// # Errors
+    /// [`crate::Error::Config`] for a model with a U-Net (its descriptors depend on the
+    /// whole voxel grid); as [`MsSvConv::forward_t`], and [`crate::Error::Input`] for an
+    /// index past the cloud.
+    pub fn forward_at(&self, cloud: &[Point3<f32>], at: &[u32]) -> Result<Tensor> {
+        let Some(input) = self.config.fpfh_input.as_ref().filter(|_| !self.config.has_unet())
+        else {
+            return Err(Error::Config(
+                "only a model without a U-Net describes a subset of a cloud's points".into(),
+            ));
+        };
+        let grids = if input.per_grid { self.config.num_heads() } else { 1 };
+        let per_grid = self.config.grid_sizes_m[..grids]
+            .iter()
+            .map(|&grid_m| {
+                let rows = fpfh_input_rows_at(cloud, at, grid_m, input)?;
+                Ok(Tensor::from_vec(rows, (at.len(), FPFH_INPUT_DIM), &self.device)?)
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let histograms = Tensor::cat(&per_grid, 1)?;
+        self.fuse(std::slice::from_ref(&histograms), Some(&histograms), false)
+    }
+
+    /// The fusion MLP over the heads' descriptors and the FPFH input (`per_head`, side by
+    /// side), normalised, then the FPFH skip when the model has one.
+    fn fuse(
+        &self,
+        per_head: &[Tensor],
+        histograms: Option<&Tensor>,
+        train: bool,
+    ) -> Result<Tensor> {
+        let x = Tensor::cat(per_head, 1)?;
         let x = self.fusion[1].forward_t(&self.fusion[0].forward_t(&x, train)?, train)?;
         let learned = l2_normalize(&x)?;
         match (&self.fpfh_skip, histograms) {
-            (Some(skip), Some(h)) => skip.forward(&h, &learned),
+            (Some(skip), Some(h)) => skip.forward(h, &learned),
             _ => Ok(learned),
         }
     }

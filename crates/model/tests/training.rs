@@ -363,6 +363,20 @@ fn a_histogram_only_network_has_no_unet_and_describes_a_turned_cloud_alike() {
         .collect();
     let close = cosines.iter().filter(|&&c| c > 0.99).count();
     assert!(close * 100 >= placed.len() * 98, "{close} of {} points within cos 0.99", placed.len());
+    // Each point's descriptor reads its own inputs only, so a subset is described alone,
+    // row for row as the whole cloud's (the learned pipeline describes what it matches).
+    use msreg_geometry::ports::DescriptorExtractor as _;
+    let at: Vec<u32> = (0..placed.len() as u32).rev().step_by(7).collect();
+    let subset = trainer.extractor().describe_points(&placed, &at).unwrap().unwrap();
+    assert_eq!(subset.len(), at.len());
+    for (k, &i) in at.iter().enumerate() {
+        let gap = subset.row(k).iter().zip(a.row(i as usize)).map(|(x, y)| (x - y).abs());
+        assert!(gap.fold(0f32, f32::max) < 1e-5, "point {i} described apart differs");
+    }
+    let past = [placed.len() as u32];
+    assert!(trainer.extractor().describe_points(&placed, &past).unwrap().is_err());
+    let unet = Trainer::new(&tiny_config(), quick_config(1)).unwrap();
+    assert!(unet.extractor().describe_points(&placed, &at).is_none(), "a U-Net sees all");
     // It keeps nothing of a U-Net model, so it is not grown from one.
     let path = temp_path("histogram-only-parent");
     Trainer::new(&tiny_config(), quick_config(1)).unwrap().save_model(&path).unwrap();

@@ -188,6 +188,22 @@ impl DescriptorExtractor for AnyDescriptor {
             Self::MsSvConv(m, _) => m.describe(cloud).map_err(|e| DescriptorError(Box::new(e))),
         }
     }
+
+    fn describe_points(
+        &self,
+        cloud: &PointCloud,
+        at: &[u32],
+    ) -> Option<Result<Descriptors, Self::Error>> {
+        let described = match self {
+            Self::Fpfh(f) => {
+                f.describe_points(cloud, at)?.map_err(|e| DescriptorError(Box::new(e)))
+            }
+            Self::MsSvConv(m, _) => {
+                m.describe_points(cloud, at)?.map_err(|e| DescriptorError(Box::new(e)))
+            }
+        };
+        Some(described)
+    }
 }
 
 #[cfg(test)]

@@ -3,6 +3,7 @@
 //! (the evaluation engine, with its descriptor cache) runs the same recipe as
 //! [`Pipeline::run`].
 
+use std::borrow::Cow;
 use std::time::Instant;
 
 use msreg_geometry::fpfh::{Fpfh, FpfhConfig};
@@ -52,18 +53,26 @@ pub struct StageTimings {
 /// that refinement runs on, both with normals.
 #[derive(Debug, Clone)]
 pub struct Prepared {
-    /// Voxelised at the FPFH voxel, with normals.
-    pub coarse: PointCloud,
+    /// Voxelised at the FPFH voxel, with normals; `None` when prepared for a descriptor of
+    /// the base grid ([`DescribeAt::BaseGrid`]), which nothing then reads it for.
+    pub coarse: Option<PointCloud>,
     /// Voxelised at the base voxel, with normals.
     pub fine: PointCloud,
 }
 
 impl Prepared {
     /// The cloud the descriptor sees and the matches live on.
-    pub fn described(&self, describe_at: DescribeAt) -> &PointCloud {
+    ///
+    /// # Errors
+    /// [`Error::Input`] for the FPFH grid of a cloud prepared without it.
+    pub fn described(&self, describe_at: DescribeAt) -> Result<&PointCloud> {
         match describe_at {
-            DescribeAt::FpfhGrid => &self.coarse,
-            DescribeAt::BaseGrid => &self.fine,
+            DescribeAt::FpfhGrid => self.coarse.as_ref().ok_or_else(|| {
+                Error::Input(
+                    "the cloud was prepared for a base-grid descriptor: it has no FPFH grid".into(),
+                )
+            }),
+            DescribeAt::BaseGrid => Ok(&self.fine),
         }
     }
 }
@@ -149,13 +158,18 @@ pub fn downsample_with_normals(
 pub fn prepare(cloud: &PointCloud, config: &PipelineConfig) -> Result<Prepared> {
     config.check()?;
     let fpfh_voxel = config.fpfh_voxel_m();
-    Ok(Prepared {
-        coarse: downsample_with_normals(
+    // A base-grid descriptor reads neither the FPFH grid nor its normals.
+    let coarse = match config.describe_at {
+        DescribeAt::FpfhGrid => Some(downsample_with_normals(
             cloud,
             fpfh_voxel,
             config.normal_radius_voxels * fpfh_voxel,
             config.normals_towards,
-        )?,
+        )?),
+        DescribeAt::BaseGrid => None,
+    };
+    Ok(Prepared {
+        coarse,
         fine: downsample_with_normals(
             cloud,
             config.base_voxel_m,
@@ -381,24 +395,59 @@ where
         config: &PipelineConfig,
     ) -> Result<MatchedPoints> {
         let (src_c, tgt_c) =
-            (src.0.described(config.describe_at), tgt.0.described(config.describe_at));
-        let thinned = match (config.describe_at, config.match_voxel_factor) {
-            (DescribeAt::BaseGrid, Some(factor)) => {
-                let voxel_m = factor * config.base_voxel_m;
-                Some((
-                    thin_for_matching(src_c, src.1, voxel_m).map_err(|e| e.on("source"))?,
-                    thin_for_matching(tgt_c, tgt.1, voxel_m).map_err(|e| e.on("target"))?,
-                ))
+            (src.0.described(config.describe_at)?, tgt.0.described(config.describe_at)?);
+        let thinned = match matching_voxel_m(config) {
+            Some(voxel_m) => Some((
+                thin_for_matching(src_c, src.1, voxel_m).map_err(|e| e.on("source"))?,
+                thin_for_matching(tgt_c, tgt.1, voxel_m).map_err(|e| e.on("target"))?,
+            )),
+            None => None,
+        };
+        match &thinned {
+            Some(((sc, sd), (tc, td))) => self.match_points((sc, sd), (tc, td)),
+            None => self.match_points((src_c, src.1), (tgt_c, tgt.1)),
+        }
+    }
+
+    /// Stages 2 and 3's hand-over in one: the points of `prepared` the matcher sees and their
+    /// descriptors. With a base-grid descriptor and [`PipelineConfig::match_voxel_factor`],
+    /// one point per matching voxel, described alone when the extractor can
+    /// ([`DescriptorExtractor::describe_points`]) and otherwise selected from the whole
+    /// cloud's descriptors — the same points and descriptors as [`Pipeline::describe`] then
+    /// [`Pipeline::match_described`]'s thinning, without describing the points it drops.
+    ///
+    /// # Errors
+    /// The extractor's, as [`Error::Stage`]; an empty cloud.
+    pub fn describe_for_matching<'a>(
+        &self,
+        prepared: &'a Prepared,
+        config: &PipelineConfig,
+    ) -> Result<(Cow<'a, PointCloud>, Descriptors)> {
+        describe_for_matching_with(&self.extractor, prepared, config)
+    }
+
+    /// Stage 3 on clouds the matcher sees whole: matches `src`'s descriptors to `tgt`'s and
+    /// pairs up their points.
+    ///
+    /// # Errors
+    /// If a descriptor set does not fit its cloud, or the matcher fails.
+    pub fn match_points(
+        &self,
+        src: (&PointCloud, &Descriptors),
+        tgt: (&PointCloud, &Descriptors),
+    ) -> Result<MatchedPoints> {
+        for (side, (cloud, descriptors)) in [("source", src), ("target", tgt)] {
+            if descriptors.len() != cloud.len() {
+                return Err(Error::Input(format!(
+                    "{side}: {} descriptors for {} points",
+                    descriptors.len(),
+                    cloud.len()
+                )));
             }
-            _ => None,
-        };
-        let ((src_c, src_d), (tgt_c, tgt_d)) = match &thinned {
-            Some(((sc, sd), (tc, td))) => ((sc, sd), (tc, td)),
-            None => ((src_c, src.1), (tgt_c, tgt.1)),
-        };
+        }
         let correspondences =
-            self.matcher.match_features(src_d, tgt_d).map_err(|e| Error::stage("match", e))?;
-        Ok(MatchedPoints::from_correspondences(src_c, tgt_c, &correspondences)?)
+            self.matcher.match_features(src.1, tgt.1).map_err(|e| Error::stage("match", e))?;
+        Ok(MatchedPoints::from_correspondences(src.0, tgt.0, &correspondences)?)
     }
 
     /// Stage 4: the robust estimate, and whether it counts as found (valid with at least
@@ -529,9 +578,12 @@ where
             (src_p.map_err(|e| e.on("source"))?, tgt_p.map_err(|e| e.on("target"))?);
         timings.preprocess = clock.elapsed().as_secs_f64();
         tracing::info!(
-            src_points = src_p.coarse.len(),
-            tgt_points = tgt_p.coarse.len(),
-            fpfh_voxel_m = config.fpfh_voxel_m(),
+            src_points = src_p.described(config.describe_at)?.len(),
+            tgt_points = tgt_p.described(config.describe_at)?.len(),
+            described_voxel_m = match config.describe_at {
+                DescribeAt::FpfhGrid => config.fpfh_voxel_m(),
+                DescribeAt::BaseGrid => config.base_voxel_m,
+            },
             "preprocessed"
         );
 
@@ -539,15 +591,15 @@ where
         // Only the extractor crosses threads: a caller's matcher or estimator need not be Sync.
         let extractor = &self.extractor;
         let (src_d, tgt_d) = rayon::join(
-            || describe_with(extractor, &src_p, config),
-            || describe_with(extractor, &tgt_p, config),
+            || describe_for_matching_with(extractor, &src_p, config),
+            || describe_for_matching_with(extractor, &tgt_p, config),
         );
         let (src_d, tgt_d) =
             (src_d.map_err(|e| e.on("source"))?, tgt_d.map_err(|e| e.on("target"))?);
         timings.describe = clock.elapsed().as_secs_f64();
 
         let clock = Instant::now();
-        let matches = self.match_described((&src_p, &src_d), (&tgt_p, &tgt_d), config)?;
+        let matches = self.match_points((&src_d.0, &src_d.1), (&tgt_d.0, &tgt_d.1))?;
         timings.match_ = clock.elapsed().as_secs_f64();
         tracing::info!(correspondences = matches.len(), "matched");
 
@@ -561,13 +613,48 @@ where
     }
 }
 
+/// The matching voxel of a base-grid descriptor with [`PipelineConfig::match_voxel_factor`]:
+/// the matcher sees one described point per voxel of this side; `None` when it sees the
+/// described cloud whole.
+fn matching_voxel_m(config: &PipelineConfig) -> Option<f32> {
+    match (config.describe_at, config.match_voxel_factor) {
+        (DescribeAt::BaseGrid, Some(factor)) => Some(factor * config.base_voxel_m),
+        _ => None,
+    }
+}
+
+/// [`Pipeline::describe_for_matching`] with `extractor`.
+fn describe_for_matching_with<'a, D: DescriptorExtractor>(
+    extractor: &D,
+    prepared: &'a Prepared,
+    config: &PipelineConfig,
+) -> Result<(Cow<'a, PointCloud>, Descriptors)> {
+    let cloud = prepared.described(config.describe_at)?;
+    let Some(voxel_m) = matching_voxel_m(config) else {
+        return Ok((Cow::Borrowed(cloud), describe_with(extractor, prepared, config)?));
+    };
+    // The points thin_for_matching keeps, so that both routes match the same points.
+    let keep = voxelize(cloud, voxel_m, VoxelMode::Representative)?.representative;
+    match extractor.describe_points(cloud, &keep) {
+        Some(described) => {
+            let descriptors = described.map_err(|e| Error::stage("describe", e))?;
+            Ok((Cow::Owned(cloud.select(&keep)?), descriptors))
+        }
+        None => {
+            let (thinned, descriptors) =
+                thin_for_matching(cloud, &describe_with(extractor, prepared, config)?, voxel_m)?;
+            Ok((Cow::Owned(thinned), descriptors))
+        }
+    }
+}
+
 fn describe_with<D: DescriptorExtractor>(
     extractor: &D,
     prepared: &Prepared,
     config: &PipelineConfig,
 ) -> Result<Descriptors> {
     extractor
-        .describe(prepared.described(config.describe_at))
+        .describe(prepared.described(config.describe_at)?)
         .map_err(|e| Error::stage("describe", e))
 }
 
@@ -592,5 +679,87 @@ pub fn evaluate(
         } else {
             good as f64 / outcome.matches.len() as f64
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use msreg_geometry::synthetic::demo_pair;
+
+    use super::*;
+
+    /// A per-point descriptor (the point's coordinates and its distance from the origin),
+    /// which may or may not describe a subset alone.
+    struct Coordinates {
+        subsets: bool,
+    }
+
+    impl DescriptorExtractor for Coordinates {
+        type Error = msreg_geometry::Error;
+
+        fn name(&self) -> &str {
+            "coordinates"
+        }
+
+        fn describe(&self, cloud: &PointCloud) -> std::result::Result<Descriptors, Self::Error> {
+            let rows = cloud.positions().iter().flat_map(|p| [p.x, p.y, p.z, p.coords.norm()]);
+            Descriptors::new(4, rows.collect())
+        }
+
+        fn describe_points(
+            &self,
+            cloud: &PointCloud,
+            at: &[u32],
+        ) -> Option<std::result::Result<Descriptors, Self::Error>> {
+            self.subsets.then(|| self.describe(cloud)?.select(at))
+        }
+    }
+
+    #[test]
+    fn described_for_matching_equals_described_then_thinned_either_way() {
+        let pair = demo_pair(2).unwrap();
+        let config = PipelineConfig {
+            describe_at: DescribeAt::BaseGrid,
+            match_voxel_factor: Some(2.0),
+            refine: false,
+            ..PipelineConfig::for_base_voxel(0.05, 0)
+        };
+        let (src_p, tgt_p) =
+            (prepare(&pair.src, &config).unwrap(), prepare(&pair.tgt, &config).unwrap());
+        // A base-grid descriptor reads no FPFH grid, so none is made.
+        assert!(src_p.coarse.is_none());
+        assert!(src_p.described(DescribeAt::FpfhGrid).is_err());
+        for subsets in [false, true] {
+            let pipeline = classical(&config).unwrap().with_extractor(Coordinates { subsets });
+            let (src_d, tgt_d) = (
+                pipeline.describe(&src_p, &config).unwrap(),
+                pipeline.describe(&tgt_p, &config).unwrap(),
+            );
+            assert_eq!(src_d.len(), src_p.fine.len());
+            let thinned = thin_for_matching(&src_p.fine, &src_d, 0.1).unwrap();
+            let (points, descriptors) = pipeline.describe_for_matching(&src_p, &config).unwrap();
+            assert!(
+                points.len() < src_p.fine.len() / 2,
+                "{} of {}",
+                points.len(),
+                src_p.fine.len()
+            );
+            assert_eq!(*points, thinned.0);
+            assert_eq!(descriptors, thinned.1);
+            let staged =
+                pipeline.match_described((&src_p, &src_d), (&tgt_p, &tgt_d), &config).unwrap();
+            let (tgt_points, tgt_descriptors) =
+                pipeline.describe_for_matching(&tgt_p, &config).unwrap();
+            let direct = pipeline
+                .match_points((&points, &descriptors), (&tgt_points, &tgt_descriptors))
+                .unwrap();
+            assert_eq!(staged.src(), direct.src());
+            assert_eq!(staged.tgt(), direct.tgt());
+            // A descriptor set that does not fit its cloud is an error, not a panic.
+            let one = descriptors.select(&[0]).unwrap();
+            assert!(
+                pipeline.match_points((&points, &one), (&tgt_points, &tgt_descriptors)).is_err()
+            );
+        }
     }
 }

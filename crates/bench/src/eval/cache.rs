@@ -15,14 +15,17 @@ use nalgebra::{Point3, Vector3};
 
 use msreg::Prepared;
 
-const MAGIC: &[u8; 8] = b"MSREGFR1";
+/// Version 2: the FPFH-grid cloud is optional (absent for a base-grid descriptor) and the
+/// descriptors carry their row count (version 1 read a base-grid descriptor's rows as if
+/// they were the FPFH grid's, so such entries never loaded).
+const MAGIC: &[u8; 8] = b"MSREGFR2";
 
 /// A prepared, described fragment.
 #[derive(Debug, Clone)]
 pub struct CachedFragment {
     /// The descriptor-level and refinement-level clouds.
     pub prepared: Prepared,
-    /// One descriptor per point of `prepared.coarse`.
+    /// One descriptor per point of the described cloud (`prepared.described(..)`).
     pub descriptors: Descriptors,
 }
 
@@ -70,7 +73,14 @@ pub fn store(dir: &Path, key: &str, fragment: &CachedFragment) -> crate::Result<
     out.extend_from_slice(MAGIC);
     put_u32(&mut out, key.len())?;
     out.extend_from_slice(key.as_bytes());
-    put_cloud(&mut out, &fragment.prepared.coarse)?;
+    match &fragment.prepared.coarse {
+        Some(coarse) => {
+            out.push(1);
+            put_cloud(&mut out, coarse)?;
+        }
+        None => out.push(0),
+    }
+    put_u32(&mut out, fragment.descriptors.len())?;
     put_u32(&mut out, fragment.descriptors.dim())?;
     for v in fragment.descriptors.as_slice() {
         out.extend_from_slice(&v.to_le_bytes());
@@ -128,9 +138,14 @@ pub fn load(dir: &Path, key: &str) -> Option<CachedFragment> {
     if r.take(key_len)? != key.as_bytes() {
         return None;
     }
-    let coarse = r.cloud()?;
+    let coarse = match r.take(1)? {
+        [0] => None,
+        [1] => Some(r.cloud()?),
+        _ => return None,
+    };
+    let rows = r.u32()?;
     let dim = r.u32()?;
-    let descriptors = Descriptors::new(dim, r.f32s(coarse.len().checked_mul(dim)?)?).ok()?;
+    let descriptors = Descriptors::new(dim, r.f32s(rows.checked_mul(dim)?)?).ok()?;
     let fine = r.cloud()?;
     if !r.bytes.is_empty() {
         return None;
@@ -151,7 +166,7 @@ mod tests {
                 .unwrap()
         };
         let fragment = CachedFragment {
-            prepared: Prepared { coarse: cloud(3), fine: cloud(5) },
+            prepared: Prepared { coarse: Some(cloud(3)), fine: cloud(5) },
             descriptors: Descriptors::new(2, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]).unwrap(),
         };
         store(&dir, "key a", &fragment).unwrap();
@@ -159,6 +174,16 @@ mod tests {
         assert_eq!(back.prepared.coarse, fragment.prepared.coarse);
         assert_eq!(back.prepared.fine, fragment.prepared.fine);
         assert_eq!(back.descriptors, fragment.descriptors);
+        // A base-grid descriptor's entry: no FPFH grid, one descriptor per fine point.
+        let learned = CachedFragment {
+            prepared: Prepared { coarse: None, fine: cloud(5) },
+            descriptors: Descriptors::new(1, vec![0.5; 5]).unwrap(),
+        };
+        store(&dir, "key c", &learned).unwrap();
+        let back = load(&dir, "key c").unwrap();
+        assert_eq!(back.prepared.coarse, None);
+        assert_eq!(back.prepared.fine, learned.prepared.fine);
+        assert_eq!(back.descriptors, learned.descriptors);
         assert!(load(&dir, "key b").is_none());
         let path = path_for(&dir, "key a");
         let bytes = std::fs::read(&path).unwrap();

@@ -703,8 +703,8 @@ pub fn evaluate_pair(
     let src = describe(&pair.src, config, &p, &pipeline)?;
     let tgt = describe(&pair.tgt, config, &p, &pipeline)?;
     let (src_c, tgt_c) = (
-        src.fragment.prepared.described(p.describe_at),
-        tgt.fragment.prepared.described(p.describe_at),
+        src.fragment.prepared.described(p.describe_at)?,
+        tgt.fragment.prepared.described(p.describe_at)?,
     );
     let (src_pts, tgt_pts) = (positions_f64(src_c), positions_f64(tgt_c));
 

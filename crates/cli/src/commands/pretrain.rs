@@ -120,6 +120,7 @@ pub(crate) fn run(args: &PretrainArgs) -> anyhow::Result<ExitCode> {
         fpfh_gate_bound: None,
         simulated_meshes: Vec::new(),
         simulated_laser: 0.0,
+        simulated_objects: 0.0,
         resume: args.resume,
         scans: Vec::new(),
         preset: PresetArg::Modelnet,

@@ -77,6 +77,11 @@ pub struct TrainArgs {
     /// laser scanner instead of the depth camera.
     #[arg(long, default_value_t = 0.0)]
     pub(crate) simulated_laser: f64,
+    /// With `--simulated-meshes`: the fraction of simulated pairs that see one mesh alone (no
+    /// room) from two viewpoints up to 90° apart about it, as a turntable scanner sees an
+    /// object, sized 60–130 cells of the 2.5 cm grid as a scanned object is of its own grid.
+    #[arg(long, default_value_t = 0.0)]
+    pub(crate) simulated_objects: f64,
     /// Procedural shapes (with `--preset modelnet` and no `--scans`).
     #[arg(long, default_value_t = 500)]
     pub(crate) shapes: usize,
@@ -221,9 +226,15 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
     );
     anyhow::ensure!(
         args.simulated_rooms > 0
-            || (args.simulated_meshes.is_empty() && args.simulated_laser == 0.0),
-        "--simulated-meshes and --simulated-laser furnish and scan the simulated rooms: give \
-         --simulated-rooms N too"
+            || (args.simulated_meshes.is_empty()
+                && args.simulated_laser == 0.0
+                && args.simulated_objects == 0.0),
+        "--simulated-meshes, --simulated-laser and --simulated-objects furnish and scan the \
+         simulated rooms: give --simulated-rooms N too"
+    );
+    anyhow::ensure!(
+        args.simulated_objects == 0.0 || !args.simulated_meshes.is_empty(),
+        "--simulated-objects scans the meshes of --simulated-meshes alone: give them too"
     );
     if args.scans.is_empty() {
         let options = ShapeOptions {
@@ -253,6 +264,7 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         let rooms = SimulatedOptions {
             meshes: load_meshes(&args.simulated_meshes)?,
             laser_fraction: args.simulated_laser,
+            object_fraction: args.simulated_objects,
             ..SimulatedOptions::kinect(args.simulated_rooms, args.seed)
         };
         data.insert(0, format!("{} simulated rooms (seed {})", args.simulated_rooms, args.seed));
@@ -266,6 +278,9 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         }
         if args.simulated_laser > 0.0 {
             pairs.push_str(&format!(" + laser {}", args.simulated_laser));
+        }
+        if args.simulated_objects > 0.0 {
+            pairs.push_str(&format!(" + objects {}", args.simulated_objects));
         }
         train_on(&Concat { first: simulated, second: source }, args, data, &pairs)
     }

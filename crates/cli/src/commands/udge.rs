@@ -104,6 +104,10 @@ pub struct UdgeArgs {
     /// laser scanner instead of the depth camera.
     #[arg(long, default_value_t = 0.0)]
     simulated_laser: f64,
+    /// With `--simulated-meshes`: the fraction of simulated pairs that see one mesh alone,
+    /// as a turntable scanner sees an object.
+    #[arg(long, default_value_t = 0.0)]
+    simulated_objects: f64,
     /// A time budget, minutes: stop at the first step after it and write the model (the
     /// checkpoint resumes the run).
     #[arg(long)]
@@ -156,6 +160,7 @@ pub(crate) fn run(args: &UdgeArgs) -> anyhow::Result<ExitCode> {
         simulated_rooms: args.simulated_rooms,
         simulated_meshes: args.simulated_meshes.clone(),
         simulated_laser: args.simulated_laser,
+        simulated_objects: args.simulated_objects,
         steps: args.steps,
         batch: args.batch,
         lr: args.lr,

@@ -1,5 +1,6 @@
 //! Supervised pairs from simulated scans (issue #20): two views of a procedural room —
-//! optionally furnished with mesh objects — by the simulated depth camera or laser scanner
+//! optionally furnished with mesh objects — or of one object alone, by the simulated depth
+//! camera or laser scanner
 //! (`msreg_geometry::synthetic`), from viewpoints drawn per pair, so
 //! that the pairs hold what UDGE crops of one scan do not — two sensors' sampling of one
 //! surface, partial views, occlusion, density falling with range and incidence, range
@@ -12,7 +13,9 @@ use std::sync::Arc;
 
 use msreg_geometry::ports::{PairSource, TrainingPair};
 use msreg_geometry::raycast::MeshBvh;
-use msreg_geometry::synthetic::{DepthCamera, IndoorScene, LaserScanner, look_at};
+use msreg_geometry::synthetic::{
+    DepthCamera, IndoorScene, LaserScanner, ObjectScene, Scene, look_at, random_rotation,
+};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng as _;
 use rand_chacha::ChaCha8Rng;
@@ -48,6 +51,17 @@ pub struct SimulatedOptions {
     /// network sees sizes in grid cells, so a 2 m object at a 4 cm grid is what a 10 cm
     /// object is at a 2 mm grid (the bunny's).
     pub mesh_diagonal_m: [f64; 2],
+    /// The fraction of pairs (drawn per pair) that see one of `meshes` alone
+    /// ([`ObjectScene`]) from two viewpoints around it, as a turntable scanner does, instead
+    /// of a room; 0 draws nothing, so the room pairs are those of a source without objects.
+    /// Object pairs are camera pairs.
+    pub object_fraction: f64,
+    /// Range of an object pair's object size (bounding-box diagonal), metres: sized in grid
+    /// cells as a scanned object is at its own grid (the bunny, 0.25 m across, is 125 cells
+    /// of its 2 mm grid; 3 m is 120 cells of a 2.5 cm grid).
+    pub object_diagonal_m: [f64; 2],
+    /// Largest turn about the object between the two viewpoints of an object pair, degrees.
+    pub max_object_turn_deg: f64,
     /// Largest distance between the two viewpoints, metres.
     pub max_baseline_m: f64,
     /// Views drawn per pair before a pair that overlaps too little is an error.
@@ -66,6 +80,9 @@ impl SimulatedOptions {
             meshes: Vec::new(),
             meshes_per_room: 4,
             mesh_diagonal_m: [0.4, 2.5],
+            object_fraction: 0.0,
+            object_diagonal_m: [1.5, 3.2],
+            max_object_turn_deg: 90.0,
             max_baseline_m: 1.5,
             max_attempts: 20,
         }
@@ -91,6 +108,9 @@ pub fn load_meshes(paths: &[std::path::PathBuf]) -> Result<Vec<Arc<MeshBvh>>> {
 
 /// Salt of the seed that places a room's objects, so that they do not repeat its furniture.
 const MESH_PLACEMENT_SALT: u64 = 0x6d65_7368;
+
+/// Salt of the seed that picks, sizes and turns an object pair's object.
+const OBJECT_SALT: u64 = 0x6f62_6a65;
 
 /// Pairs of simulated depth scans with exact positives, behind [`PairSource`].
 #[derive(Debug)]
@@ -122,6 +142,26 @@ impl SimulatedScans {
         }
         if !(0.0..=1.0).contains(&options.laser_fraction) {
             return Err(invalid("laser_fraction", options.laser_fraction, "must be in [0, 1]"));
+        }
+        if !(0.0..=1.0).contains(&options.object_fraction) {
+            return Err(invalid("object_fraction", options.object_fraction, "must be in [0, 1]"));
+        }
+        if options.object_fraction > 0.0 {
+            if options.meshes.is_empty() {
+                return Err(invalid("object_fraction", options.object_fraction, "needs meshes"));
+            }
+            let [lo, hi] = options.object_diagonal_m;
+            if !(lo > 0.0 && lo <= hi && hi.is_finite()) {
+                return Err(invalid(
+                    "object_diagonal_m",
+                    format!("{lo}..{hi}"),
+                    "must be positive lengths, the smaller first",
+                ));
+            }
+            let turn = options.max_object_turn_deg;
+            if !(turn > 0.0 && turn <= 180.0) {
+                return Err(invalid("max_object_turn_deg", turn, "must be in (0, 180]"));
+            }
         }
         Ok(Self { config, options, pre_grid, augment })
     }
@@ -160,6 +200,45 @@ impl SimulatedScans {
         (look_at(eye_a, target_a), look_at(eye_b, target_b))
     }
 
+    /// Two viewpoints of an object of diagonal `diagonal_m` centred on the origin: the first
+    /// at any azimuth, both 1.1–1.4 diagonals away, 20° below to 45° above its middle, the
+    /// second turned up to the largest turn about the vertical axis, each looking at a point
+    /// within a tenth of the diagonal of the centre.
+    fn object_views(
+        &self,
+        diagonal_m: f64,
+        rng: &mut ChaCha8Rng,
+    ) -> (Isometry3<f64>, Isometry3<f64>) {
+        let max_turn = self.options.max_object_turn_deg.to_radians();
+        let azimuth_a = rng.random_range(0.0..std::f64::consts::TAU);
+        let azimuth_b = azimuth_a + rng.random_range(-max_turn..=max_turn);
+        let view = |rng: &mut ChaCha8Rng, azimuth: f64| {
+            let distance = diagonal_m * rng.random_range(1.1..1.4);
+            let elevation = rng.random_range(-20f64..45.0).to_radians();
+            let eye = Point3::new(
+                distance * elevation.cos() * azimuth.cos(),
+                distance * elevation.cos() * azimuth.sin(),
+                distance * elevation.sin(),
+            );
+            let aim = Vector3::from_fn(|_, _| rng.random_range(-0.1..0.1) * diagonal_m);
+            look_at(eye, Point3::from(aim))
+        };
+        let a = view(rng, azimuth_a);
+        (a, view(rng, azimuth_b))
+    }
+
+    /// The object of an object pair, its mesh, size and turn drawn from `object_seed`, and
+    /// its diagonal, metres.
+    fn object_scene(&self, object_seed: u64) -> Result<(ObjectScene, f64)> {
+        use rand::SeedableRng as _;
+        let mut rng = ChaCha8Rng::seed_from_u64(object_seed);
+        let meshes = &self.options.meshes;
+        let mesh = Arc::clone(&meshes[rng.random_range(0..meshes.len())]);
+        let [lo, hi] = self.options.object_diagonal_m;
+        let diagonal_m = if lo < hi { rng.random_range(lo..hi) } else { lo };
+        Ok((ObjectScene::centred(mesh, diagonal_m, random_rotation(&mut rng))?, diagonal_m))
+    }
+
     /// Pair `index` under `seed`: the two scans (source = the first view) after the pre-grid
     /// and the augmentation, and their positives.
     ///
@@ -169,6 +248,21 @@ impl SimulatedScans {
     pub fn sample(&self, index: usize, seed: u64) -> Result<TrainingPair> {
         check_index(index, self.options.scenes)?;
         let room_seed = self.options.scene_seed.wrapping_add(index as u64);
+        let mut rng = pair_rng(seed, index);
+        let by_laser =
+            self.options.laser_fraction > 0.0 && rng.random_bool(self.options.laser_fraction);
+        let by_object =
+            self.options.object_fraction > 0.0 && rng.random_bool(self.options.object_fraction);
+        if by_object {
+            let (object, diagonal_m) = self.object_scene(room_seed ^ OBJECT_SALT)?;
+            return self.scan_pair(
+                &object,
+                &format!("simulated object {index}"),
+                false,
+                rng,
+                |r| self.object_views(diagonal_m, r),
+            );
+        }
         let mut scene = IndoorScene::random(room_seed);
         if !self.options.meshes.is_empty() {
             let placement = room_seed ^ MESH_PLACEMENT_SALT;
@@ -176,21 +270,33 @@ impl SimulatedScans {
             let count = self.options.meshes_per_room;
             scene.place_meshes(&self.options.meshes, count, lo..hi, placement)?;
         }
-        let mut rng = pair_rng(seed, index);
-        let by_laser =
-            self.options.laser_fraction > 0.0 && rng.random_bool(self.options.laser_fraction);
+        let views = |r: &mut ChaCha8Rng| {
+            let (a, b) = self.views(&scene, r);
+            if by_laser { (level(&a), level(&b)) } else { (a, b) }
+        };
+        self.scan_pair(&scene, &format!("simulated room {index}"), by_laser, rng, views)
+    }
+
+    /// Two scans of `scene` from the views `draw_views` makes, drawn again (up to the
+    /// attempts allowed) until they overlap more than the configuration's minimum; the pair
+    /// after the pre-grid and the augmentation, with its positives.
+    fn scan_pair(
+        &self,
+        scene: &impl Scene,
+        name: &str,
+        by_laser: bool,
+        mut rng: ChaCha8Rng,
+        mut draw_views: impl FnMut(&mut ChaCha8Rng) -> (Isometry3<f64>, Isometry3<f64>),
+    ) -> Result<TrainingPair> {
         let mut best_overlap = 0.0f64;
         for _ in 0..self.options.max_attempts {
-            let (mut t_world_from_a, mut t_world_from_b) = self.views(&scene, &mut rng);
-            if by_laser {
-                (t_world_from_a, t_world_from_b) = (level(&t_world_from_a), level(&t_world_from_b));
-            }
+            let (t_world_from_a, t_world_from_b) = draw_views(&mut rng);
             let noise_seed: u64 = rng.random();
             let scan = |t: &Isometry3<f64>, salt: u64| -> Result<TrackedCloud> {
                 let cloud = if by_laser {
-                    self.options.laser.scan(&scene, t, noise_seed ^ salt)?
+                    self.options.laser.scan(scene, t, noise_seed ^ salt)?
                 } else {
-                    self.options.camera.scan(&scene, t, noise_seed ^ salt)?
+                    self.options.camera.scan(scene, t, noise_seed ^ salt)?
                 };
                 let cloud = TrackedCloud::new(cloud)?;
                 let gridded = match &self.pre_grid {
@@ -228,7 +334,7 @@ impl SimulatedScans {
             return Ok(pair);
         }
         Err(Error::InsufficientOverlap {
-            pair: format!("simulated room {index}"),
+            pair: name.to_string(),
             overlap: best_overlap,
             min: self.config.min_overlap_ratio,
         })
@@ -356,6 +462,46 @@ mod tests {
             )
             .is_err()
         );
+    }
+
+    #[test]
+    fn object_pairs_see_one_object_alone_with_exact_positives() {
+        let mut options = small_camera(2);
+        options.meshes = vec![cube()];
+        options.object_fraction = 1.0;
+        options.object_diagonal_m = [1.5, 2.0];
+        let source = SimulatedScans::new(rigid_config(), options.clone()).unwrap();
+        let pair = source.pair(1, 6).unwrap();
+        let t = pair.t_tgt_from_src.unwrap();
+        assert!(pair.positives.len() > 100, "{} positives", pair.positives.len());
+        let max_m = f64::from(source.config.max_dist_overlap_m);
+        for c in &pair.positives {
+            let d = (t * pair.src.position_f64(c.src as usize)
+                - pair.tgt.position_f64(c.tgt as usize))
+            .norm();
+            assert!(d <= max_m + 1e-4, "positive {c:?} is {d} m apart");
+        }
+        // No room: every point of a scan lies within the object's half diagonal (plus the
+        // grid and range noise) of one centre, far less than any room is across.
+        for cloud in [&pair.src, &pair.tgt] {
+            let centre = cloud.centroid().unwrap();
+            let spread = (0..cloud.len())
+                .map(|i| (cloud.position_f64(i) - centre).norm())
+                .fold(0.0, f64::max);
+            assert!(spread < 2.0 + 0.1, "points spread {spread} m from their centre");
+        }
+        let rooms = SimulatedScans::new(
+            rigid_config(),
+            SimulatedOptions { object_fraction: 0.0, ..options.clone() },
+        )
+        .unwrap();
+        assert_ne!(rooms.pair(1, 6).unwrap().src, pair.src);
+        assert_eq!(source.pair(1, 6).unwrap(), pair);
+        let bad = |o: SimulatedOptions| SimulatedScans::new(rigid_config(), o).is_err();
+        assert!(bad(SimulatedOptions { meshes: vec![], ..options.clone() }));
+        assert!(bad(SimulatedOptions { object_fraction: 1.5, ..options.clone() }));
+        assert!(bad(SimulatedOptions { object_diagonal_m: [2.0, 1.0], ..options.clone() }));
+        assert!(bad(SimulatedOptions { max_object_turn_deg: 0.0, ..options }));
     }
 
     #[test]
