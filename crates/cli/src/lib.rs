@@ -1,7 +1,7 @@
 //! # msreg-cli
 //!
 //! The user's commands — `register`, `eval`, `demo`, `model-info`, `udge-preview`, `train`,
-//! `pretrain`, `udge`, `simulate-scans` — as one clap [`Command`] enum and [`run`], shared by the installable
+//! `pretrain`, `udge`, `simulate-scans`, `scale-correction` — as one clap [`Command`] enum and [`run`], shared by the installable
 //! `msreg` binary (`cargo install --path crates/cli`) and by `cargo xtask`, which adds the
 //! repository's own tasks (benchmarks against peers, fixtures). Same flags, same JSON, same
 //! exit codes through either.
@@ -24,6 +24,7 @@ pub use commands::eval::EvalArgs;
 pub use commands::model_info::ModelInfoArgs;
 pub use commands::pretrain::PretrainArgs;
 pub use commands::register::RegisterArgs;
+pub use commands::scale_correction::ScaleCorrectionArgs;
 pub use commands::simulate_scans::SimulateScansArgs;
 pub use commands::train::TrainArgs;
 pub use commands::udge::UdgeArgs;
@@ -58,6 +59,9 @@ pub enum Command {
     /// Write turntable range scans of a mesh by a simulated depth camera, with their exact
     /// poses, as `eval --dataset scans` reads them.
     SimulateScans(SimulateScansArgs),
+    /// Write a model whose learned correction of its FPFH input is scaled toward the
+    /// untrained input (0) or kept (1).
+    ScaleCorrection(ScaleCorrectionArgs),
 }
 
 impl Command {
@@ -84,6 +88,7 @@ pub fn run(command: &Command) -> anyhow::Result<ExitCode> {
         Command::Udge(args) => commands::udge::run(args),
         Command::UdgePreview(args) => commands::udge_preview::run(args),
         Command::SimulateScans(args) => commands::simulate_scans::run(args),
+        Command::ScaleCorrection(args) => commands::scale_correction::run(args),
     }
 }
 

@@ -12,6 +12,7 @@
 //! - [`params`]: trainable parameters versus BatchNorm buffers.
 //! - [`loss`], [`optim`]: the hardest-contrastive loss and SGD with momentum.
 //! - [`model_file`]: safetensors files with the configuration and provenance embedded.
+//! - [`interpolate`]: a trained correction shrunk toward the invariant input (WiSE-FT).
 //! - [`extractor`]: [`MsSvConvExtractor`], the descriptor port.
 //! - [`trainer`], [`validation`]: training over a pair source, feature-match validation.
 
@@ -19,6 +20,7 @@ pub mod config;
 pub mod error;
 pub mod extractor;
 pub mod fpfh_input;
+pub mod interpolate;
 pub mod loss;
 pub mod model_file;
 pub mod network;

@@ -365,7 +365,6 @@ fn a_histogram_only_network_has_no_unet_and_describes_a_turned_cloud_alike() {
     assert!(close * 100 >= placed.len() * 98, "{close} of {} points within cos 0.99", placed.len());
     // Each point's descriptor reads its own inputs only, so a subset is described alone,
     // row for row as the whole cloud's (the learned pipeline describes what it matches).
-    use msreg_geometry::ports::DescriptorExtractor as _;
     let at: Vec<u32> = (0..placed.len() as u32).rev().step_by(7).collect();
     let subset = trainer.extractor().describe_points(&placed, &at).unwrap().unwrap();
     assert_eq!(subset.len(), at.len());
@@ -383,6 +382,53 @@ fn a_histogram_only_network_has_no_unet_and_describes_a_turned_cloud_alike() {
     let input = histogram_only_config().fpfh_input.unwrap();
     let grown = Trainer::adding_fpfh_input(&path, None, input, quick_config(1));
     assert!(grown.unwrap_err().to_string().contains("histogram-only"));
+}
+
+#[test]
+fn a_scaled_correction_interpolates_between_the_input_and_the_trained_model() {
+    use msreg_model::interpolate::scale_correction;
+    use msreg_model::model_file::{load_for_inference, read_model_file, write_model_file};
+    let cloud = room_scan(0.08);
+    let mut trainer = Trainer::new(&histogram_only_config(), quick_config(3)).unwrap();
+    trainer
+        .run(&OnePair(moved_copy_pair(&cloud)), &[], None, &AtomicBool::new(false), &mut |_| {})
+        .unwrap();
+    let trained = temp_path("correction-trained");
+    trainer.save_model(&trained).unwrap();
+    let file = read_model_file(&trained, &candle_core::Device::Cpu).unwrap();
+    let describe = |alpha: f64| {
+        let scaled = scale_correction(&file, alpha).unwrap();
+        let path = temp_path(&format!("correction-{alpha}"));
+        let tensors = scaled.tensors.clone().into_iter().collect();
+        write_model_file(&path, &scaled.config, &scaled.provenance, &tensors, None).unwrap();
+        let (model, back) = load_for_inference(&path, &candle_core::Device::Cpu).unwrap();
+        assert_eq!(back.provenance.notes["correction_scale"], alpha.to_string());
+        MsSvConvExtractor::new(model).describe(&cloud).unwrap()
+    };
+    let as_trained = trainer.extractor().describe(&cloud).unwrap();
+    let (none, half, all) = (describe(0.0), describe(0.5), describe(1.0));
+    assert_eq!(all.as_slice(), as_trained.as_slice(), "a scale of 1 keeps the model");
+    // A scale of 0 is the untrained input: the finest histogram alone.
+    let untrained = Trainer::new(&histogram_only_config(), quick_config(1)).unwrap();
+    let input = untrained.extractor().describe(&cloud).unwrap();
+    let dot = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f32>();
+    let mut moved = 0;
+    for i in 0..cloud.len() {
+        assert!(dot(none.row(i), input.row(i)) > 1.0 - 1e-5, "point {i}: scale 0 is not the input");
+        // Halfway lies between the two ends on the great circle through them: the angles
+        // from each end add up to the whole.
+        let angle = |a: &[f32], b: &[f32]| dot(a, b).clamp(-1.0, 1.0).acos();
+        let whole = angle(none.row(i), all.row(i));
+        let parts = angle(none.row(i), half.row(i)) + angle(half.row(i), all.row(i));
+        assert!((parts - whole).abs() < 1e-3, "point {i}: {parts} vs {whole}");
+        moved += usize::from(whole > 1e-3 && angle(none.row(i), half.row(i)) > 1e-4);
+    }
+    assert!(moved * 2 > cloud.len(), "the correction moved only {moved} points");
+    assert!(scale_correction(&file, 1.5).is_err());
+    let unet = temp_path("correction-unet");
+    Trainer::new(&tiny_config(), quick_config(1)).unwrap().save_model(&unet).unwrap();
+    let unet = read_model_file(&unet, &candle_core::Device::Cpu).unwrap();
+    assert!(scale_correction(&unet, 0.5).unwrap_err().to_string().contains("FPFH skip"));
 }
 
 #[test]
