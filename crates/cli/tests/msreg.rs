@@ -114,7 +114,7 @@ fn every_command_takes_the_same_estimator_names() {
         let o = msreg(&std::env::temp_dir(), command, &[]);
         assert_eq!(o.status.code(), Some(2), "{command:?}");
         let stderr = String::from_utf8_lossy(&o.stderr);
-        assert!(stderr.contains("ransac, teaser, fgr, sc2"), "{command:?}: {stderr}");
+        assert!(stderr.contains("ransac, teaser, fgr, sc2, mac"), "{command:?}: {stderr}");
     }
 }
 

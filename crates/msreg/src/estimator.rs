@@ -4,7 +4,9 @@
 
 use msreg_geometry::MatchedPoints;
 use msreg_geometry::ports::{Estimate, RobustEstimator};
-use msreg_robust::{Fgr, FgrConfig, Ransac, RansacConfig, Sc2, Sc2Config, Teaser, TeaserConfig};
+use msreg_robust::{
+    Fgr, FgrConfig, Mac, MacConfig, Ransac, RansacConfig, Sc2, Sc2Config, Teaser, TeaserConfig,
+};
 
 use crate::{PipelineConfig, Result};
 
@@ -22,19 +24,23 @@ pub enum EstimatorKind {
     /// SC²-PCR: seeds and consensus by second-order spatial compatibility (low overlap); the
     /// paper's 3DMatch lengths scaled by the base voxel / 0.025.
     Sc2,
+    /// MAC: one hypothesis per maximal clique of the second-order compatibility graph (low
+    /// overlap); the paper's 3DMatch lengths scaled by the base voxel / 0.025.
+    Mac,
 }
 
 impl EstimatorKind {
     /// Every kind, in CLI order.
-    pub const ALL: [Self; 4] = [Self::Ransac, Self::Teaser, Self::Fgr, Self::Sc2];
+    pub const ALL: [Self; 5] = [Self::Ransac, Self::Teaser, Self::Fgr, Self::Sc2, Self::Mac];
 
-    /// The CLI name (`ransac`, `teaser`, `fgr`, `sc2`).
+    /// The CLI name (`ransac`, `teaser`, `fgr`, `sc2`, `mac`).
     pub fn name(self) -> &'static str {
         match self {
             Self::Ransac => "ransac",
             Self::Teaser => "teaser",
             Self::Fgr => "fgr",
             Self::Sc2 => "sc2",
+            Self::Mac => "mac",
         }
     }
 }
@@ -68,13 +74,15 @@ pub enum AnyEstimator {
     Fgr(Fgr),
     /// SC²-PCR (second-order spatial compatibility), for low overlap.
     Sc2(Sc2),
+    /// MAC (maximal cliques), for low overlap.
+    Mac(Mac),
 }
 
 impl AnyEstimator {
     /// The estimator `kind` names with the defaults `config` derives from its base voxel:
     /// RANSAC and FGR with inliers within [`PipelineConfig::ransac_distance_m`], TEASER with
-    /// the paper's settings and [`PipelineConfig::teaser_noise_bound_m`], SC²-PCR with the
-    /// paper's lengths scaled to the base voxel.
+    /// the paper's settings and [`PipelineConfig::teaser_noise_bound_m`], SC²-PCR and MAC with
+    /// their papers' lengths scaled to the base voxel.
     ///
     /// # Errors
     /// If a derived parameter is invalid (a non-positive base voxel).
@@ -90,6 +98,9 @@ impl AnyEstimator {
             EstimatorKind::Sc2 => {
                 Self::Sc2(Sc2::new(Sc2Config::scaled_to_voxel(f64::from(config.base_voxel_m)))?)
             }
+            EstimatorKind::Mac => {
+                Self::Mac(Mac::new(MacConfig::scaled_to_voxel(f64::from(config.base_voxel_m)))?)
+            }
         })
     }
 
@@ -100,6 +111,7 @@ impl AnyEstimator {
             Self::Teaser(_) => EstimatorKind::Teaser,
             Self::Fgr(_) => EstimatorKind::Fgr,
             Self::Sc2(_) => EstimatorKind::Sc2,
+            Self::Mac(_) => EstimatorKind::Mac,
         }
     }
 }
@@ -133,6 +145,7 @@ impl RobustEstimator for AnyEstimator {
             Self::Teaser(e) => e.name(),
             Self::Fgr(e) => e.name(),
             Self::Sc2(e) => e.name(),
+            Self::Mac(e) => e.name(),
         }
     }
 
@@ -142,6 +155,7 @@ impl RobustEstimator for AnyEstimator {
             Self::Teaser(e) => e.estimate(matches),
             Self::Fgr(e) => e.estimate(matches),
             Self::Sc2(e) => e.estimate(matches),
+            Self::Mac(e) => e.estimate(matches),
         }
     }
 
@@ -155,6 +169,7 @@ impl RobustEstimator for AnyEstimator {
             Self::Teaser(e) => e.hypotheses(matches, max),
             Self::Fgr(e) => e.hypotheses(matches, max),
             Self::Sc2(e) => e.hypotheses(matches, max),
+            Self::Mac(e) => e.hypotheses(matches, max),
         }
     }
 }
@@ -170,8 +185,8 @@ mod tests {
             let config = PipelineConfig::for_base_voxel(0.025, 0);
             assert_eq!(AnyEstimator::new(kind, &config).unwrap().kind(), kind);
         }
-        let err = "mac".parse::<EstimatorKind>().unwrap_err().to_string();
-        assert!(err.contains("mac") && err.contains("sc2"), "{err}");
+        let err = "magsac".parse::<EstimatorKind>().unwrap_err().to_string();
+        assert!(err.contains("magsac") && err.contains("sc2, mac"), "{err}");
     }
 
     #[test]

@@ -13,7 +13,9 @@
 //!   exposing each stage's inliers;
 //! - [`Fgr`]: Fast Global Registration as in the reference evaluation (Geman–McClure IRLS);
 //! - [`Sc2`]: SC²-PCR, seeds and consensus sets by second-order spatial compatibility, for
-//!   matches with very few inliers (low overlap).
+//!   matches with very few inliers (low overlap);
+//! - [`Mac`]: MAC, one hypothesis per maximal clique of the second-order compatibility
+//!   graph, for the same (low overlap).
 //!
 //! ```
 //! use msreg_geometry::MatchedPoints;
@@ -51,10 +53,12 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+mod compatibility;
 pub mod error;
 pub mod fgr;
 pub mod icp;
 pub mod kabsch;
+pub mod mac;
 pub mod ransac;
 pub mod sc2;
 pub mod teaser;
@@ -65,6 +69,7 @@ pub use error::{Error, Result};
 pub use fgr::{Fgr, FgrConfig, FgrOutcome};
 pub use icp::{Icp, IcpConfig, IcpMethod};
 pub use kabsch::{kabsch, kabsch_weighted};
+pub use mac::{Mac, MacConfig};
 pub use ransac::{Ransac, RansacConfig, RansacOutcome};
 pub use sc2::{Sc2, Sc2Config};
 pub use teaser::{

@@ -27,8 +27,9 @@ use msreg_geometry::ports::{Estimate, RobustEstimator, StageInliers};
 use nalgebra::{DMatrix, DVector, Isometry3, Point3};
 use rayon::prelude::*;
 
+use crate::compatibility::{Compatibility, refit};
 use crate::error::{Error, Result};
-use crate::kabsch::{kabsch, kabsch_weighted};
+use crate::kabsch::kabsch_weighted;
 
 /// Fewest correspondences a rigid fit needs.
 pub const MIN_CORRESPONDENCES: usize = 3;
@@ -117,55 +118,6 @@ pub struct Sc2 {
     config: Sc2Config,
 }
 
-/// The compatibility graph as bit sets: `rows[i]` has bit `j` set when `i` and `j` are
-/// compatible (never `i` itself).
-struct Compatibility {
-    words: usize,
-    bits: Vec<u64>,
-}
-
-impl Compatibility {
-    fn build(src: &[Point3<f64>], tgt: &[Point3<f64>], limit_m: f64) -> Self {
-        let n = src.len();
-        let words = n.div_ceil(64);
-        let bits: Vec<u64> = (0..n)
-            .into_par_iter()
-            .flat_map_iter(|i| {
-                let mut row = vec![0u64; words];
-                for j in 0..n {
-                    if j != i
-                        && ((src[i] - src[j]).norm() - (tgt[i] - tgt[j]).norm()).abs() < limit_m
-                    {
-                        row[j / 64] |= 1 << (j % 64);
-                    }
-                }
-                row
-            })
-            .collect();
-        Self { words, bits }
-    }
-
-    fn row(&self, i: usize) -> &[u64] {
-        &self.bits[i * self.words..(i + 1) * self.words]
-    }
-
-    fn has(&self, i: usize, j: usize) -> bool {
-        self.row(i)[j / 64] >> (j % 64) & 1 == 1
-    }
-
-    /// Correspondences compatible with both `i` and `j`.
-    fn common(&self, i: usize, j: usize) -> u32 {
-        self.row(i).iter().zip(self.row(j)).map(|(a, b)| (a & b).count_ones()).sum()
-    }
-
-    /// The neighbours of `i`, ascending.
-    fn neighbours(&self, i: usize) -> impl Iterator<Item = usize> + '_ {
-        self.row(i).iter().enumerate().flat_map(|(w, &word)| {
-            (0..64).filter(move |b| word >> b & 1 == 1).map(move |b| w * 64 + b)
-        })
-    }
-}
-
 /// A hypothesis and how well all correspondences agree with it.
 #[derive(Debug, Clone)]
 struct Hypothesis {
@@ -240,7 +192,7 @@ impl Sc2 {
         let fit_src: Vec<Point3<f64>> = set.iter().map(|&k| src[k]).collect();
         let fit_tgt: Vec<Point3<f64>> = set.iter().map(|&k| tgt[k]).collect();
         let t = kabsch_weighted(&fit_src, &fit_tgt, weights.as_slice()).ok()?;
-        let (t, inliers, score) = self.refit(t, src, tgt)?;
+        let (t, inliers, score) = refit(t, src, tgt, self.config.inlier_distance_m)?;
         set.sort_unstable();
         Some(Hypothesis {
             t,
@@ -248,43 +200,6 @@ impl Sc2 {
             score,
             consensus: set.into_iter().map(|k| k as u32).collect(),
         })
-    }
-
-    /// `t`'s inliers among all correspondences, refitted on them once: `(transform, inliers,
-    /// truncated score)`, or `None` with fewer than three inliers.
-    fn refit(
-        &self,
-        t: Isometry3<f64>,
-        src: &[Point3<f64>],
-        tgt: &[Point3<f64>],
-    ) -> Option<(Isometry3<f64>, Vec<u32>, f64)> {
-        let d2 = self.config.inlier_distance_m * self.config.inlier_distance_m;
-        let inliers_of = |t: &Isometry3<f64>| -> (Vec<u32>, f64) {
-            let mut score = 0.0;
-            let inliers = (0..src.len())
-                .filter(|&k| {
-                    let r2 = (tgt[k] - t * src[k]).norm_squared();
-                    if r2 < d2 {
-                        score += 1.0 - r2 / d2;
-                        true
-                    } else {
-                        false
-                    }
-                })
-                .map(|k| k as u32)
-                .collect();
-            (inliers, score)
-        };
-        let (first, _) = inliers_of(&t);
-        if first.len() < MIN_CORRESPONDENCES {
-            return None;
-        }
-        let a: Vec<Point3<f64>> = first.iter().map(|&k| src[k as usize]).collect();
-        let b: Vec<Point3<f64>> = first.iter().map(|&k| tgt[k as usize]).collect();
-        // Collinear or coincident inliers do not fix a rotation: no hypothesis.
-        let refined = kabsch(&a, &b).ok()?;
-        let (inliers, score) = inliers_of(&refined);
-        (inliers.len() >= MIN_CORRESPONDENCES).then_some((refined, inliers, score))
     }
 }
 

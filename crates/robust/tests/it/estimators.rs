@@ -26,7 +26,9 @@
 
 use msreg_robust::conformance_tests;
 use msreg_robust::testkit::conformance::Expect::{Fails, Survives};
-use msreg_robust::{Fgr, FgrConfig, Ransac, RansacConfig, Sc2, Sc2Config, Teaser, TeaserConfig};
+use msreg_robust::{
+    Fgr, FgrConfig, Mac, MacConfig, Ransac, RansacConfig, Sc2, Sc2Config, Teaser, TeaserConfig,
+};
 
 fn ransac(seed: u64) -> Ransac {
     Ransac::new(RansacConfig {
@@ -52,6 +54,15 @@ fn sc2(_seed: u64) -> Sc2 {
         compatibility_m: 0.05,
         inlier_distance_m: 0.05,
         ..Sc2Config::paper_3dmatch()
+    })
+    .unwrap()
+}
+
+fn mac(_seed: u64) -> Mac {
+    Mac::new(MacConfig {
+        compatibility_m: 0.05,
+        inlier_distance_m: 0.05,
+        ..MacConfig::paper_3dmatch()
     })
     .unwrap()
 }
@@ -84,6 +95,16 @@ mod sc2 {
     use super::*;
     conformance_tests! {
         make: sc2,
+        survives: [Survives; 5],
+        swapped_outliers: 0.9,
+        deterministic_outliers: 0.9,
+    }
+}
+
+mod mac {
+    use super::*;
+    conformance_tests! {
+        make: mac,
         survives: [Survives; 5],
         swapped_outliers: 0.9,
         deterministic_outliers: 0.9,

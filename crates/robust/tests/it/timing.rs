@@ -159,15 +159,37 @@ fn timing() {
 /// default, {1000, 5000} × {0.95, 0.99} with `RUN_SLOW_TESTS=1`.
 #[test]
 fn sc2_timing_table() {
-    use msreg_geometry::ports::RobustEstimator as _;
     use msreg_robust::{Sc2, Sc2Config};
-
     let sc2 = Sc2::new(Sc2Config {
         compatibility_m: 0.1,
         inlier_distance_m: 0.1,
         ..Sc2Config::paper_3dmatch()
     })
     .unwrap();
+    compatibility_timing_table("sc2", &sc2);
+}
+
+/// MAC's time on the same problems as SC²-PCR's (issue #22: 5000 correspondences in ≤ 1 s
+/// on 2 threads, the same estimate on 1 and 2 threads).
+#[test]
+fn mac_timing_table() {
+    use msreg_robust::{Mac, MacConfig};
+    let mac = Mac::new(MacConfig {
+        compatibility_m: 0.1,
+        inlier_distance_m: 0.1,
+        ..MacConfig::paper_3dmatch()
+    })
+    .unwrap();
+    compatibility_timing_table("mac", &mac);
+}
+
+/// Times `estimator` (median of 3) on 1 and 2 threads, prints a row per case, asserts
+/// success and that both thread counts give the same estimate.
+fn compatibility_timing_table<E>(label: &str, estimator: &E)
+where
+    E: msreg_geometry::ports::RobustEstimator + Sync,
+    E::Error: std::fmt::Debug,
+{
     let cases: &[(usize, f64)] = if slow() {
         &[(1000, 0.95), (1000, 0.99), (5000, 0.95), (5000, 0.99)]
     } else {
@@ -175,13 +197,14 @@ fn sc2_timing_table() {
     };
     for &(n, ratio) in cases {
         let problem = synthetic_matches(&SyntheticMatchesConfig::cube(n, ratio, 7)).unwrap();
+        let mut per_threads = Vec::new();
         for threads in [1, 2] {
             let mut times = Vec::new();
             let mut last = None;
             for _ in 0..3 {
                 let (estimate, elapsed) = in_pool(threads, || {
                     let start = Instant::now();
-                    let e = sc2.estimate(&problem.matches).unwrap();
+                    let e = estimator.estimate(&problem.matches).unwrap();
                     (e, start.elapsed())
                 });
                 times.push(elapsed);
@@ -193,12 +216,14 @@ fn sc2_timing_table() {
             let translation =
                 translation_error_m(&estimate.t_tgt_from_src, &problem.t_tgt_from_src);
             println!(
-                "sc2 N={n} outliers={ratio} threads={threads}: {:.1} ms, {} inliers ({} true), {rotation:.2}°, {translation:.3} m",
+                "{label} N={n} outliers={ratio} threads={threads}: {:.1} ms, {} inliers ({} true), {rotation:.2}°, {translation:.3} m",
                 times[1].as_secs_f64() * 1e3,
                 estimate.inliers.len(),
                 problem.inliers.len()
             );
             assert!(estimate.valid && rotation < 2.0 && translation < 0.05, "N={n} {ratio}");
+            per_threads.push(estimate);
         }
+        assert_eq!(per_threads[0], per_threads[1], "{label} N={n}: 1 and 2 threads differ");
     }
 }
