@@ -2,6 +2,7 @@
 //! estimators (SC²-PCR, MAC): two correspondences are compatible when they preserve the
 //! distance between their points, and a hypothesis is scored on all correspondences.
 
+use msreg_geometry::ports::{Estimate, StageInliers};
 use nalgebra::{Isometry3, Point3};
 use rayon::prelude::*;
 
@@ -95,4 +96,66 @@ pub(crate) fn refit(
     let refined = kabsch(&a, &b).ok()?;
     let (inliers, score) = inliers_of(&refined);
     (inliers.len() >= MIN_FIT).then_some((refined, inliers, score))
+}
+
+/// A hypothesis of a compatibility-based estimator and how well all correspondences agree
+/// with it.
+#[derive(Debug, Clone)]
+pub(crate) struct Hypothesis {
+    pub(crate) t: Isometry3<f64>,
+    pub(crate) inliers: Vec<u32>,
+    /// [`refit`]'s truncated score (higher is better).
+    pub(crate) score: f64,
+    /// The correspondences it was fitted on (a seed's consensus, a clique), ascending.
+    pub(crate) support: Vec<u32>,
+}
+
+impl Hypothesis {
+    /// The estimate, with the support as stage `support_stage` and the inliers as `stage`.
+    pub(crate) fn into_estimate(
+        self,
+        support_stage: &'static str,
+        stage: &'static str,
+    ) -> Estimate {
+        Estimate {
+            t_tgt_from_src: self.t,
+            valid: true,
+            stages: vec![
+                StageInliers { stage: support_stage, inliers: self.support },
+                StageInliers { stage, inliers: self.inliers.clone() },
+            ],
+            inliers: self.inliers,
+        }
+    }
+}
+
+/// No hypothesis: the identity, invalid, with an empty `stage`.
+pub(crate) fn invalid_estimate(stage: &'static str) -> Estimate {
+    Estimate {
+        t_tgt_from_src: Isometry3::identity(),
+        valid: false,
+        stages: vec![StageInliers { stage, inliers: Vec::new() }],
+        inliers: Vec::new(),
+    }
+}
+
+/// Whether two hypotheses are one motion: within 1° and `distance_m` of each other.
+pub(crate) fn same_motion(a: &Isometry3<f64>, b: &Isometry3<f64>, distance_m: f64) -> bool {
+    let d = a.inverse() * b;
+    d.rotation.angle().to_degrees() < 1.0 && d.translation.vector.norm() < distance_m
+}
+
+/// The first `max` (at least one) of `ranked` that are not the same motion as a better one
+/// ([`same_motion`] within `distance_m`).
+pub(crate) fn distinct(ranked: Vec<Hypothesis>, max: usize, distance_m: f64) -> Vec<Hypothesis> {
+    let mut kept: Vec<Hypothesis> = Vec::new();
+    for h in ranked {
+        if kept.len() >= max.max(1) {
+            break;
+        }
+        if !kept.iter().any(|k| same_motion(&k.t, &h.t, distance_m)) {
+            kept.push(h);
+        }
+    }
+    kept
 }

@@ -20,11 +20,11 @@
 //! Deterministic: no random choice; the per-clique work is collected in clique order.
 
 use msreg_geometry::MatchedPoints;
-use msreg_geometry::ports::{Estimate, RobustEstimator, StageInliers};
-use nalgebra::{Isometry3, Point3};
+use msreg_geometry::ports::{Estimate, RobustEstimator};
+use nalgebra::Point3;
 use rayon::prelude::*;
 
-use crate::compatibility::{Compatibility, refit};
+use crate::compatibility::{Compatibility, Hypothesis, distinct, invalid_estimate, refit};
 use crate::error::{Error, Result};
 use crate::kabsch::kabsch_weighted;
 
@@ -241,15 +241,6 @@ impl CliqueSearch<'_> {
     }
 }
 
-/// A hypothesis and how well all correspondences agree with it.
-#[derive(Debug, Clone)]
-struct Hypothesis {
-    t: Isometry3<f64>,
-    inliers: Vec<u32>,
-    score: f64,
-    clique: Vec<u32>,
-}
-
 impl Mac {
     /// An estimator with `config`.
     ///
@@ -310,7 +301,7 @@ impl Mac {
         let t = kabsch_weighted(&fit_src, &fit_tgt, &weights).ok()?;
         let (t, inliers, score) = refit(t, src, tgt, self.config.inlier_distance_m)?;
         let clique = clique.iter().map(|&a| graph.nodes[a] as u32).collect();
-        Some(Hypothesis { t, inliers, score, clique })
+        Some(Hypothesis { t, inliers, score, support: clique })
     }
 
     /// Every candidate clique's hypothesis that could be fitted, best first: highest
@@ -340,37 +331,6 @@ impl Mac {
         );
         Ok(hypotheses)
     }
-
-    /// Whether two hypotheses are one motion: within 1° and the inlier distance of each other.
-    fn same_motion(&self, a: &Isometry3<f64>, b: &Isometry3<f64>) -> bool {
-        let d = a.inverse() * b;
-        d.rotation.angle().to_degrees() < 1.0
-            && d.translation.vector.norm() < self.config.inlier_distance_m
-    }
-}
-
-impl Hypothesis {
-    fn into_estimate(self) -> Estimate {
-        Estimate {
-            t_tgt_from_src: self.t,
-            valid: true,
-            stages: vec![
-                StageInliers { stage: "clique", inliers: self.clique },
-                StageInliers { stage: "mac", inliers: self.inliers.clone() },
-            ],
-            inliers: self.inliers,
-        }
-    }
-}
-
-/// No hypothesis: the identity, invalid.
-fn invalid_estimate() -> Estimate {
-    Estimate {
-        t_tgt_from_src: Isometry3::identity(),
-        valid: false,
-        stages: vec![StageInliers { stage: "mac", inliers: Vec::new() }],
-        inliers: Vec::new(),
-    }
 }
 
 impl RobustEstimator for Mac {
@@ -385,7 +345,7 @@ impl RobustEstimator for Mac {
             .ranked(matches)?
             .into_iter()
             .next()
-            .map_or_else(invalid_estimate, Hypothesis::into_estimate))
+            .map_or_else(|| invalid_estimate("mac"), |h| h.into_estimate("clique", "mac")))
     }
 
     /// Every candidate clique's hypothesis, best first, near-duplicates of a better one
@@ -393,25 +353,17 @@ impl RobustEstimator for Mac {
     fn hypotheses(&self, matches: &MatchedPoints, max: usize) -> Result<Vec<Estimate>> {
         let ranked = self.ranked(matches)?;
         if ranked.is_empty() {
-            return Ok(vec![invalid_estimate()]);
+            return Ok(vec![invalid_estimate("mac")]);
         }
-        let mut kept: Vec<Hypothesis> = Vec::new();
-        for h in ranked {
-            if kept.len() >= max.max(1) {
-                break;
-            }
-            if !kept.iter().any(|k| self.same_motion(&k.t, &h.t)) {
-                kept.push(h);
-            }
-        }
-        Ok(kept.into_iter().map(Hypothesis::into_estimate).collect())
+        let kept = distinct(ranked, max, self.config.inlier_distance_m);
+        Ok(kept.into_iter().map(|h| h.into_estimate("clique", "mac")).collect())
     }
 }
 
 #[cfg(test)]
 mod tests {
     use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
-    use nalgebra::Vector3;
+    use nalgebra::{Isometry3, Vector3};
 
     use super::*;
 

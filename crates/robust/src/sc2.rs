@@ -23,11 +23,11 @@
 //! Deterministic: no random choice, and the per-seed work is collected in seed order.
 
 use msreg_geometry::MatchedPoints;
-use msreg_geometry::ports::{Estimate, RobustEstimator, StageInliers};
-use nalgebra::{DMatrix, DVector, Isometry3, Point3};
+use msreg_geometry::ports::{Estimate, RobustEstimator};
+use nalgebra::{DMatrix, DVector, Point3};
 use rayon::prelude::*;
 
-use crate::compatibility::{Compatibility, refit};
+use crate::compatibility::{Compatibility, Hypothesis, distinct, invalid_estimate, refit};
 use crate::error::{Error, Result};
 use crate::kabsch::kabsch_weighted;
 
@@ -118,16 +118,6 @@ pub struct Sc2 {
     config: Sc2Config,
 }
 
-/// A hypothesis and how well all correspondences agree with it.
-#[derive(Debug, Clone)]
-struct Hypothesis {
-    t: Isometry3<f64>,
-    inliers: Vec<u32>,
-    /// Σ over inliers of `1 − r² / d²` (higher is better): breaks ties between equal counts.
-    score: f64,
-    consensus: Vec<u32>,
-}
-
 impl Sc2 {
     /// An estimator with `config`.
     ///
@@ -194,12 +184,7 @@ impl Sc2 {
         let t = kabsch_weighted(&fit_src, &fit_tgt, weights.as_slice()).ok()?;
         let (t, inliers, score) = refit(t, src, tgt, self.config.inlier_distance_m)?;
         set.sort_unstable();
-        Some(Hypothesis {
-            t,
-            inliers,
-            score,
-            consensus: set.into_iter().map(|k| k as u32).collect(),
-        })
+        Some(Hypothesis { t, inliers, score, support: set.into_iter().map(|k| k as u32).collect() })
     }
 }
 
@@ -225,37 +210,6 @@ impl Sc2 {
         });
         tracing::debug!(seeds = seeds.len(), found = hypotheses.len(), "sc2 finished");
         Ok(hypotheses)
-    }
-
-    /// Whether two hypotheses are one motion: within 1° and the inlier distance of each other.
-    fn same_motion(&self, a: &Isometry3<f64>, b: &Isometry3<f64>) -> bool {
-        let d = a.inverse() * b;
-        d.rotation.angle().to_degrees() < 1.0
-            && d.translation.vector.norm() < self.config.inlier_distance_m
-    }
-}
-
-impl Hypothesis {
-    fn into_estimate(self) -> Estimate {
-        Estimate {
-            t_tgt_from_src: self.t,
-            valid: true,
-            stages: vec![
-                StageInliers { stage: "consensus", inliers: self.consensus },
-                StageInliers { stage: "sc2", inliers: self.inliers.clone() },
-            ],
-            inliers: self.inliers,
-        }
-    }
-}
-
-/// No hypothesis: the identity, invalid.
-fn invalid_estimate() -> Estimate {
-    Estimate {
-        t_tgt_from_src: Isometry3::identity(),
-        valid: false,
-        stages: vec![StageInliers { stage: "sc2", inliers: Vec::new() }],
-        inliers: Vec::new(),
     }
 }
 
@@ -295,32 +249,24 @@ impl RobustEstimator for Sc2 {
             .ranked(matches)?
             .into_iter()
             .next()
-            .map_or_else(invalid_estimate, Hypothesis::into_estimate))
+            .map_or_else(|| invalid_estimate("sc2"), |h| h.into_estimate("consensus", "sc2")))
     }
 
     /// Every seed's hypothesis, best first, near-duplicates of a better one dropped.
     fn hypotheses(&self, matches: &MatchedPoints, max: usize) -> Result<Vec<Estimate>> {
         let ranked = self.ranked(matches)?;
         if ranked.is_empty() {
-            return Ok(vec![invalid_estimate()]);
+            return Ok(vec![invalid_estimate("sc2")]);
         }
-        let mut kept: Vec<Hypothesis> = Vec::new();
-        for h in ranked {
-            if kept.len() >= max.max(1) {
-                break;
-            }
-            if !kept.iter().any(|k| self.same_motion(&k.t, &h.t)) {
-                kept.push(h);
-            }
-        }
-        Ok(kept.into_iter().map(Hypothesis::into_estimate).collect())
+        let kept = distinct(ranked, max, self.config.inlier_distance_m);
+        Ok(kept.into_iter().map(|h| h.into_estimate("consensus", "sc2")).collect())
     }
 }
 
 #[cfg(test)]
 mod tests {
     use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
-    use nalgebra::Vector3;
+    use nalgebra::{Isometry3, Vector3};
 
     use super::*;
 
@@ -395,7 +341,11 @@ mod tests {
         for (i, a) in all.iter().enumerate() {
             assert!(a.valid);
             for b in &all[i + 1..] {
-                assert!(!sc2.same_motion(&a.t_tgt_from_src, &b.t_tgt_from_src));
+                assert!(!crate::compatibility::same_motion(
+                    &a.t_tgt_from_src,
+                    &b.t_tgt_from_src,
+                    0.05
+                ));
                 assert!(b.inliers.len() <= a.inliers.len(), "ranked by inliers");
             }
         }
