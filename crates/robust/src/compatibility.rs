@@ -39,6 +39,11 @@ impl Compatibility {
         Self { words, bits }
     }
 
+    /// Words per row.
+    pub(crate) fn words(&self) -> usize {
+        self.words
+    }
+
     pub(crate) fn row(&self, i: usize) -> &[u64] {
         &self.bits[i * self.words..(i + 1) * self.words]
     }

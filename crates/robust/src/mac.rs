@@ -15,8 +15,10 @@
 //!    edges' weights), refitted on its inliers among all correspondences and scored by the
 //!    truncated residual `Σ 1 − r² / d²` over them; the best score wins.
 //!
-//! Enumeration is exponential in the worst case; a budget of recursion steps bounds it (the
-//! cliques found until then are used: deterministic, since the order is fixed).
+//! Enumeration is exponential in the worst case (a dense cluster of inliers at full overlap
+//! has very many maximal cliques); a budget of work — bit-set words touched by the search —
+//! bounds it, and the cliques found until then are used (deterministic: the order is fixed).
+//! The search finds the large cliques around the best-connected nodes first.
 //! Deterministic: no random choice; the per-clique work is collected in clique order.
 
 use msreg_geometry::MatchedPoints;
@@ -42,19 +44,21 @@ pub struct MacConfig {
     /// At most this many correspondences enter the graph: the best by second-order degree
     /// (the paper's implementation bounds its graph the same way); all when there are fewer.
     pub max_graph_nodes: usize,
-    /// Bron–Kerbosch recursion steps before enumeration stops with the cliques found so far.
-    pub max_search_steps: usize,
+    /// Bit-set words the clique search may touch (pivot choice and set intersections)
+    /// before it stops with the cliques found so far: its time bound.
+    pub max_search_words: usize,
 }
 
 impl MacConfig {
     /// The paper's 3DMatch settings (a 2.5–5 cm grid): compatible within 0.1 m, inliers
-    /// within 0.1 m; the graph bounded to 1 000 correspondences and 10⁶ search steps.
+    /// within 0.1 m; the graph bounded to 1 000 correspondences and the search to 2 · 10⁷
+    /// words (a few hundred milliseconds at most).
     pub fn paper_3dmatch() -> Self {
         Self {
             compatibility_m: 0.1,
             inlier_distance_m: 0.1,
             max_graph_nodes: 1000,
-            max_search_steps: 1_000_000,
+            max_search_words: 20_000_000,
         }
     }
 
@@ -88,7 +92,7 @@ impl MacConfig {
         }
         for (name, v) in [
             ("MacConfig::max_graph_nodes", self.max_graph_nodes),
-            ("MacConfig::max_search_steps", self.max_search_steps),
+            ("MacConfig::max_search_words", self.max_search_words),
         ] {
             if v < MIN_CORRESPONDENCES {
                 return Err(Error::InvalidConfig {
@@ -154,15 +158,20 @@ impl SecondOrder {
         &self.bits[a * self.words..(a + 1) * self.words]
     }
 
+    /// Words of a first-order row (what one edge weight reads).
+    fn first_words(&self) -> usize {
+        self.first.words()
+    }
+
     /// The weight of the edge between local nodes `a` and `b`.
     fn weight(&self, a: usize, b: usize) -> f64 {
         f64::from(self.first.common(self.nodes[a], self.nodes[b]))
     }
 
     /// The maximal cliques of at least three nodes (local indices, ascending), in the order
-    /// Bron–Kerbosch finds them, until `max_steps` recursion steps.
-    fn maximal_cliques(&self, max_steps: usize) -> Vec<Vec<usize>> {
-        let mut search = CliqueSearch { graph: self, steps: 0, max_steps, found: Vec::new() };
+    /// Bron–Kerbosch finds them, until the search has touched `max_words` bit-set words.
+    fn maximal_cliques(&self, max_words: usize) -> Vec<Vec<usize>> {
+        let mut search = CliqueSearch { graph: self, words: 0, max_words, found: Vec::new() };
         let all = full_set(self.nodes.len(), self.words);
         search.expand(&mut Vec::new(), all, vec![0; self.words]);
         search.found
@@ -178,10 +187,18 @@ fn full_set(n: usize, words: usize) -> Vec<u64> {
     set
 }
 
+/// The set bits of `set`, ascending.
 fn ones(set: &[u64]) -> impl Iterator<Item = usize> + '_ {
-    set.iter()
-        .enumerate()
-        .flat_map(|(w, &word)| (0..64).filter(move |b| word >> b & 1 == 1).map(move |b| w * 64 + b))
+    set.iter().enumerate().flat_map(|(w, &word)| {
+        let mut rest = word;
+        std::iter::from_fn(move || {
+            (rest != 0).then(|| {
+                let b = rest.trailing_zeros() as usize;
+                rest &= rest - 1;
+                w * 64 + b
+            })
+        })
+    })
 }
 
 fn count_and(a: &[u64], b: &[u64]) -> u32 {
@@ -190,8 +207,8 @@ fn count_and(a: &[u64], b: &[u64]) -> u32 {
 
 struct CliqueSearch<'a> {
     graph: &'a SecondOrder,
-    steps: usize,
-    max_steps: usize,
+    words: usize,
+    max_words: usize,
     found: Vec<Vec<usize>>,
 }
 
@@ -204,23 +221,28 @@ impl CliqueSearch<'_> {
         mut candidates: Vec<u64>,
         mut excluded: Vec<u64>,
     ) {
-        if self.steps >= self.max_steps {
+        if self.words >= self.max_words {
             return;
         }
-        self.steps += 1;
         if candidates.iter().all(|&w| w == 0) {
             if excluded.iter().all(|&w| w == 0) && clique.len() >= MIN_CORRESPONDENCES {
                 let mut c = clique.clone();
                 c.sort_unstable();
+                // Weighing it later reads a row pair per edge: counted here, so the budget
+                // bounds the selection too.
+                self.words += c.len() * c.len() / 2 * self.graph.first_words();
                 self.found.push(c);
             }
             return;
         }
         // The pivot with the most candidates among its neighbours leaves the fewest branches.
+        let n_words = self.graph.words;
         let pivot = ones(&candidates)
             .chain(ones(&excluded))
             .max_by_key(|&u| (count_and(self.graph.row(u), &candidates), std::cmp::Reverse(u)))
             .unwrap_or(0);
+        let scanned = count_and(&candidates, &candidates) + count_and(&excluded, &excluded);
+        self.words += (scanned as usize + 1) * n_words;
         let branches: Vec<usize> = ones(&candidates)
             .filter(|&v| self.graph.row(pivot)[v / 64] >> (v % 64) & 1 == 0)
             .collect();
@@ -229,12 +251,13 @@ impl CliqueSearch<'_> {
             let next_candidates: Vec<u64> =
                 candidates.iter().zip(row).map(|(c, r)| c & r).collect();
             let next_excluded: Vec<u64> = excluded.iter().zip(row).map(|(x, r)| x & r).collect();
+            self.words += 2 * n_words;
             clique.push(v);
             self.expand(clique, next_candidates, next_excluded);
             clique.pop();
             candidates[v / 64] &= !(1 << (v % 64));
             excluded[v / 64] |= 1 << (v % 64);
-            if self.steps >= self.max_steps {
+            if self.words >= self.max_words {
                 return;
             }
         }
@@ -311,7 +334,7 @@ impl Mac {
         crate::error::check_matches(OP, matches, MIN_CORRESPONDENCES)?;
         let (src, tgt) = (matches.src(), matches.tgt());
         let graph = SecondOrder::build(src, tgt, &self.config);
-        let cliques = graph.maximal_cliques(self.config.max_search_steps);
+        let cliques = graph.maximal_cliques(self.config.max_search_words);
         let chosen = Self::select(&graph, &cliques);
         let mut hypotheses: Vec<Hypothesis> = chosen
             .par_iter()
@@ -404,7 +427,7 @@ mod tests {
         // distances are not preserved, and the two outliers touch nothing.
         assert_eq!(graph.weight(0, 1), 3.0);
         assert_eq!(graph.weight(5, 6), 2.0);
-        let cliques = graph.maximal_cliques(config.max_search_steps);
+        let cliques = graph.maximal_cliques(config.max_search_words);
         assert_eq!(cliques, vec![vec![0, 1, 2, 3, 4], vec![5, 6, 7, 8]]);
         // Every node's heaviest clique is its own group's: both are candidates.
         assert_eq!(Mac::select(&graph, &cliques), vec![0, 1]);
@@ -422,7 +445,7 @@ mod tests {
     }
 
     #[test]
-    fn a_search_budget_stops_enumeration_deterministically() {
+    fn a_work_budget_stops_enumeration_deterministically() {
         let problem = crate::testkit::synthetic_matches(
             &crate::testkit::SyntheticMatchesConfig::cube(200, 0.8, 5),
         )
@@ -430,13 +453,13 @@ mod tests {
         let config = MacConfig {
             compatibility_m: 0.05,
             inlier_distance_m: 0.05,
-            max_search_steps: 50,
+            max_search_words: 2_000,
             ..MacConfig::paper_3dmatch()
         };
         let graph = SecondOrder::build(problem.matches.src(), problem.matches.tgt(), &config);
-        let few = graph.maximal_cliques(50);
-        assert_eq!(few, graph.maximal_cliques(50));
-        assert!(few.len() < graph.maximal_cliques(1_000_000).len());
+        let few = graph.maximal_cliques(2_000);
+        assert_eq!(few, graph.maximal_cliques(2_000));
+        assert!(few.len() < graph.maximal_cliques(100_000_000).len());
         let mac = Mac::new(config).unwrap();
         assert_eq!(
             mac.estimate(&problem.matches).unwrap(),
@@ -459,7 +482,7 @@ mod tests {
             MacConfig { compatibility_m: 0.0, ..MacConfig::paper_3dmatch() },
             MacConfig { inlier_distance_m: f64::NAN, ..MacConfig::paper_3dmatch() },
             MacConfig { max_graph_nodes: 2, ..MacConfig::paper_3dmatch() },
-            MacConfig { max_search_steps: 0, ..MacConfig::paper_3dmatch() },
+            MacConfig { max_search_words: 0, ..MacConfig::paper_3dmatch() },
         ] {
             assert!(Mac::new(bad).is_err());
         }
