@@ -251,8 +251,10 @@ impl MsSvConv {
             ));
         };
         let grids = if input.per_grid { self.config.num_heads() } else { 1 };
+        // The grids in parallel: each has sequential parts (its KD-tree, the orientation's
+        // spanning tree) that the others' work overlaps.
         let per_grid = self.config.grid_sizes_m[..grids]
-            .iter()
+            .par_iter()
             .map(|&grid_m| {
                 let rows = fpfh_input_rows_at(cloud, at, grid_m, input)?;
                 Ok(Tensor::from_vec(rows, (at.len(), FPFH_INPUT_DIM), &self.device)?)
