@@ -227,6 +227,32 @@ fn simulated_turntable_scans_lie_on_the_mesh_under_their_poses() {
 }
 
 #[test]
+fn scale_correction_writes_a_model_that_records_its_scale() {
+    let dir = scratch("scale-correction");
+    let shipped =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/msvconv-general-hist.safetensors");
+    let shipped = shipped.to_str().unwrap();
+    let args =
+        ["scale-correction", "--model", shipped, "--scale", "0.5", "--out", "half.safetensors"];
+    let o = msreg(&dir, &args, &[]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = msreg(&dir, &["model-info", "--model", "half.safetensors", "--json"], &[]);
+    let info: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let notes = &info["provenance"]["notes"];
+    // The shipped file is scaled by 0.75 already: scales compose.
+    assert_eq!(notes["correction_scale"], "0.375", "{info}");
+    assert_eq!(notes["scaled_from"], shipped);
+    let o = msreg(
+        &dir,
+        &["scale-correction", "--model", shipped, "--scale", "2", "--out", "x.safetensors"],
+        &[],
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not in [0, 1]"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn a_training_run_under_a_split_refuses_held_out_inputs() {
     // A data folder with one training scan and one test scan, and a split naming them.
     let root = scratch("split-root");
