@@ -96,6 +96,7 @@ fn help_lists_every_user_command() {
         "pretrain",
         "udge",
         "simulate-scans",
+        "scale-correction",
     ] {
         assert!(help.contains(command), "{command}: {help}");
     }
