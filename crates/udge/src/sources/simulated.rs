@@ -423,6 +423,19 @@ mod tests {
         Arc::new(MeshBvh::unit_cube())
     }
 
+    /// More than `min` positives, each within the positive distance under the pair's pose.
+    fn assert_positives_exact(source: &SimulatedScans, pair: &TrainingPair, min: usize) {
+        let t = pair.t_tgt_from_src.unwrap();
+        assert!(pair.positives.len() > min, "{} positives", pair.positives.len());
+        let max_m = f64::from(source.config.max_dist_overlap_m);
+        for c in &pair.positives {
+            let d = (t * pair.src.position_f64(c.src as usize)
+                - pair.tgt.position_f64(c.tgt as usize))
+            .norm();
+            assert!(d <= max_m + 1e-4, "positive {c:?} is {d} m apart");
+        }
+    }
+
     #[test]
     fn laser_pairs_of_furnished_rooms_have_exact_positives() {
         let mut options = small_camera(2);
@@ -432,15 +445,7 @@ mod tests {
         options.meshes_per_room = 6;
         let source = SimulatedScans::new(rigid_config(), options.clone()).unwrap();
         let pair = source.pair(0, 3).unwrap();
-        let t = pair.t_tgt_from_src.unwrap();
-        assert!(pair.positives.len() > 200, "{} positives", pair.positives.len());
-        let max_m = f64::from(source.config.max_dist_overlap_m);
-        for c in &pair.positives {
-            let d = (t * pair.src.position_f64(c.src as usize)
-                - pair.tgt.position_f64(c.tgt as usize))
-            .norm();
-            assert!(d <= max_m + 1e-4, "positive {c:?} is {d} m apart");
-        }
+        assert_positives_exact(&source, &pair, 200);
         // A laser pair is not a camera pair: the same room and seed seen by the camera.
         let camera_only = SimulatedScans::new(
             rigid_config(),
@@ -472,15 +477,7 @@ mod tests {
         options.object_diagonal_m = [1.5, 2.0];
         let source = SimulatedScans::new(rigid_config(), options.clone()).unwrap();
         let pair = source.pair(1, 6).unwrap();
-        let t = pair.t_tgt_from_src.unwrap();
-        assert!(pair.positives.len() > 100, "{} positives", pair.positives.len());
-        let max_m = f64::from(source.config.max_dist_overlap_m);
-        for c in &pair.positives {
-            let d = (t * pair.src.position_f64(c.src as usize)
-                - pair.tgt.position_f64(c.tgt as usize))
-            .norm();
-            assert!(d <= max_m + 1e-4, "positive {c:?} is {d} m apart");
-        }
+        assert_positives_exact(&source, &pair, 100);
         // No room: every point of a scan lies within the object's half diagonal (plus the
         // grid and range noise) of one centre, far less than any room is across.
         for cloud in [&pair.src, &pair.tgt] {
