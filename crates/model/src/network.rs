@@ -220,8 +220,8 @@ impl MsSvConv {
             .collect::<Result<Vec<_>>>()?;
         let histograms = match &self.config.fpfh_input {
             Some(input) => {
-                let grids = if input.per_grid { self.config.num_heads() } else { 1 };
-                let per_grid = self.config.grid_sizes_m[..grids]
+                let per_grid = self
+                    .fpfh_grids(input)
                     .iter()
                     .map(|&grid_m| self.fpfh_tensor(clouds, grid_m, input))
                     .collect::<Result<Vec<_>>>()?;
@@ -250,10 +250,10 @@ impl MsSvConv {
                 "only a model without a U-Net describes a subset of a cloud's points".into(),
             ));
         };
-        let grids = if input.per_grid { self.config.num_heads() } else { 1 };
         // The grids in parallel: each has sequential parts (its KD-tree, the orientation's
         // spanning tree) that the others' work overlaps.
-        let per_grid = self.config.grid_sizes_m[..grids]
+        let per_grid = self
+            .fpfh_grids(input)
             .par_iter()
             .map(|&grid_m| {
                 let rows = fpfh_input_rows_at(cloud, at, grid_m, input)?;
@@ -262,6 +262,13 @@ impl MsSvConv {
             .collect::<Result<Vec<_>>>()?;
         let histograms = Tensor::cat(&per_grid, 1)?;
         self.fuse(std::slice::from_ref(&histograms), Some(&histograms), false)
+    }
+
+    /// The grids an FPFH input is computed at: each model grid with `per_grid`, else the
+    /// finest only.
+    fn fpfh_grids(&self, input: &FpfhInput) -> &[f64] {
+        let grids = if input.per_grid { self.config.num_heads() } else { 1 };
+        &self.config.grid_sizes_m[..grids]
     }
 
     /// The fusion MLP over the heads' descriptors and the FPFH input (`per_head`, side by

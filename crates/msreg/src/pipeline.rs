@@ -635,17 +635,11 @@ fn describe_for_matching_with<'a, D: DescriptorExtractor>(
     };
     // The points thin_for_matching keeps, so that both routes match the same points.
     let keep = voxelize(cloud, voxel_m, VoxelMode::Representative)?.representative;
-    match extractor.describe_points(cloud, &keep) {
-        Some(described) => {
-            let descriptors = described.map_err(|e| Error::stage("describe", e))?;
-            Ok((Cow::Owned(cloud.select(&keep)?), descriptors))
-        }
-        None => {
-            let (thinned, descriptors) =
-                thin_for_matching(cloud, &describe_with(extractor, prepared, config)?, voxel_m)?;
-            Ok((Cow::Owned(thinned), descriptors))
-        }
-    }
+    let descriptors = match extractor.describe_points(cloud, &keep) {
+        Some(described) => described.map_err(|e| Error::stage("describe", e))?,
+        None => describe_with(extractor, prepared, config)?.select(&keep)?,
+    };
+    Ok((Cow::Owned(cloud.select(&keep)?), descriptors))
 }
 
 fn describe_with<D: DescriptorExtractor>(

@@ -14,6 +14,7 @@ const MIN_FIT: usize = 3;
 /// The compatibility graph as bit sets: `rows[i]` has bit `j` set when `i` and `j` are
 /// compatible (never `i` itself).
 pub(crate) struct Compatibility {
+    len: usize,
     words: usize,
     bits: Vec<u64>,
 }
@@ -36,7 +37,7 @@ impl Compatibility {
                 row
             })
             .collect();
-        Self { words, bits }
+        Self { len: n, words, bits }
     }
 
     /// Words per row.
@@ -59,10 +60,31 @@ impl Compatibility {
 
     /// The neighbours of `i`, ascending.
     pub(crate) fn neighbours(&self, i: usize) -> impl Iterator<Item = usize> + '_ {
-        self.row(i).iter().enumerate().flat_map(|(w, &word)| {
-            (0..64).filter(move |b| word >> b & 1 == 1).map(move |b| w * 64 + b)
-        })
+        set_bits(self.row(i))
     }
+
+    /// Each correspondence's second-order degree: the sum over its neighbours of the
+    /// correspondences compatible with both (SC²-PCR's seed score, MAC's node ranking).
+    pub(crate) fn second_order_degrees(&self) -> Vec<u64> {
+        (0..self.len)
+            .into_par_iter()
+            .map(|i| self.neighbours(i).map(|j| u64::from(self.common(i, j))).sum())
+            .collect()
+    }
+}
+
+/// The set bits of a bit set, ascending.
+pub(crate) fn set_bits(set: &[u64]) -> impl Iterator<Item = usize> + '_ {
+    set.iter().enumerate().flat_map(|(w, &word)| {
+        let mut rest = word;
+        std::iter::from_fn(move || {
+            (rest != 0).then(|| {
+                let b = rest.trailing_zeros() as usize;
+                rest &= rest - 1;
+                w * 64 + b
+            })
+        })
+    })
 }
 
 /// `t`'s inliers among all correspondences (residual below `inlier_distance_m`), refitted
@@ -115,31 +137,34 @@ pub(crate) struct Hypothesis {
     pub(crate) support: Vec<u32>,
 }
 
+/// The stage names of a compatibility-based estimator's estimates: the correspondences a
+/// hypothesis was fitted on, then its inliers.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Stages {
+    pub(crate) support: &'static str,
+    pub(crate) inliers: &'static str,
+}
+
 impl Hypothesis {
-    /// The estimate, with the support as stage `support_stage` and the inliers as `stage`.
-    pub(crate) fn into_estimate(
-        self,
-        support_stage: &'static str,
-        stage: &'static str,
-    ) -> Estimate {
+    fn into_estimate(self, stages: Stages) -> Estimate {
         Estimate {
             t_tgt_from_src: self.t,
             valid: true,
             stages: vec![
-                StageInliers { stage: support_stage, inliers: self.support },
-                StageInliers { stage, inliers: self.inliers.clone() },
+                StageInliers { stage: stages.support, inliers: self.support },
+                StageInliers { stage: stages.inliers, inliers: self.inliers.clone() },
             ],
             inliers: self.inliers,
         }
     }
 }
 
-/// No hypothesis: the identity, invalid, with an empty `stage`.
-pub(crate) fn invalid_estimate(stage: &'static str) -> Estimate {
+/// No hypothesis: the identity, invalid, with an empty inlier stage.
+fn invalid_estimate(stages: Stages) -> Estimate {
     Estimate {
         t_tgt_from_src: Isometry3::identity(),
         valid: false,
-        stages: vec![StageInliers { stage, inliers: Vec::new() }],
+        stages: vec![StageInliers { stage: stages.inliers, inliers: Vec::new() }],
         inliers: Vec::new(),
     }
 }
@@ -150,9 +175,22 @@ pub(crate) fn same_motion(a: &Isometry3<f64>, b: &Isometry3<f64>, distance_m: f6
     d.rotation.angle().to_degrees() < 1.0 && d.translation.vector.norm() < distance_m
 }
 
-/// The first `max` (at least one) of `ranked` that are not the same motion as a better one
-/// ([`same_motion`] within `distance_m`).
-pub(crate) fn distinct(ranked: Vec<Hypothesis>, max: usize, distance_m: f64) -> Vec<Hypothesis> {
+/// The estimate of the best of `ranked` (best first), or the invalid identity when empty.
+pub(crate) fn best_estimate(ranked: Vec<Hypothesis>, stages: Stages) -> Estimate {
+    ranked.into_iter().next().map_or_else(|| invalid_estimate(stages), |h| h.into_estimate(stages))
+}
+
+/// The estimates of the first `max` (at least one) of `ranked` that are not the same motion
+/// as a better one ([`same_motion`] within `distance_m`); the invalid identity when empty.
+pub(crate) fn distinct_estimates(
+    ranked: Vec<Hypothesis>,
+    max: usize,
+    distance_m: f64,
+    stages: Stages,
+) -> Vec<Estimate> {
+    if ranked.is_empty() {
+        return vec![invalid_estimate(stages)];
+    }
     let mut kept: Vec<Hypothesis> = Vec::new();
     for h in ranked {
         if kept.len() >= max.max(1) {
@@ -162,5 +200,5 @@ pub(crate) fn distinct(ranked: Vec<Hypothesis>, max: usize, distance_m: f64) -> 
             kept.push(h);
         }
     }
-    kept
+    kept.into_iter().map(|h| h.into_estimate(stages)).collect()
 }

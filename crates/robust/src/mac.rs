@@ -26,7 +26,9 @@ use msreg_geometry::ports::{Estimate, RobustEstimator};
 use nalgebra::Point3;
 use rayon::prelude::*;
 
-use crate::compatibility::{Compatibility, Hypothesis, distinct, invalid_estimate, refit};
+use crate::compatibility::{
+    Compatibility, Hypothesis, Stages, best_estimate, distinct_estimates, refit, set_bits,
+};
 use crate::error::{Error, Result};
 use crate::kabsch::kabsch_weighted;
 
@@ -128,10 +130,7 @@ impl SecondOrder {
         let n = src.len();
         let mut nodes: Vec<usize> = (0..n).collect();
         if n > config.max_graph_nodes {
-            let degree: Vec<u64> = (0..n)
-                .into_par_iter()
-                .map(|i| first.neighbours(i).map(|j| u64::from(first.common(i, j))).sum())
-                .collect();
+            let degree = first.second_order_degrees();
             nodes.sort_by(|&a, &b| degree[b].cmp(&degree[a]).then(a.cmp(&b)));
             nodes.truncate(config.max_graph_nodes);
             nodes.sort_unstable();
@@ -158,11 +157,6 @@ impl SecondOrder {
         &self.bits[a * self.words..(a + 1) * self.words]
     }
 
-    /// Words of a first-order row (what one edge weight reads).
-    fn first_words(&self) -> usize {
-        self.first.words()
-    }
-
     /// The weight of the edge between local nodes `a` and `b`.
     fn weight(&self, a: usize, b: usize) -> f64 {
         f64::from(self.first.common(self.nodes[a], self.nodes[b]))
@@ -185,20 +179,6 @@ fn full_set(n: usize, words: usize) -> Vec<u64> {
         set[b / 64] |= 1 << (b % 64);
     }
     set
-}
-
-/// The set bits of `set`, ascending.
-fn ones(set: &[u64]) -> impl Iterator<Item = usize> + '_ {
-    set.iter().enumerate().flat_map(|(w, &word)| {
-        let mut rest = word;
-        std::iter::from_fn(move || {
-            (rest != 0).then(|| {
-                let b = rest.trailing_zeros() as usize;
-                rest &= rest - 1;
-                w * 64 + b
-            })
-        })
-    })
 }
 
 fn count_and(a: &[u64], b: &[u64]) -> u32 {
@@ -230,20 +210,20 @@ impl CliqueSearch<'_> {
                 c.sort_unstable();
                 // Weighing it later reads a row pair per edge: counted here, so the budget
                 // bounds the selection too.
-                self.words += c.len() * c.len() / 2 * self.graph.first_words();
+                self.words += c.len() * c.len() / 2 * self.graph.first.words();
                 self.found.push(c);
             }
             return;
         }
         // The pivot with the most candidates among its neighbours leaves the fewest branches.
         let n_words = self.graph.words;
-        let pivot = ones(&candidates)
-            .chain(ones(&excluded))
+        let pivot = set_bits(&candidates)
+            .chain(set_bits(&excluded))
             .max_by_key(|&u| (count_and(self.graph.row(u), &candidates), std::cmp::Reverse(u)))
             .unwrap_or(0);
         let scanned = count_and(&candidates, &candidates) + count_and(&excluded, &excluded);
         self.words += (scanned as usize + 1) * n_words;
-        let branches: Vec<usize> = ones(&candidates)
+        let branches: Vec<usize> = set_bits(&candidates)
             .filter(|&v| self.graph.row(pivot)[v / 64] >> (v % 64) & 1 == 0)
             .collect();
         for v in branches {
@@ -356,6 +336,9 @@ impl Mac {
     }
 }
 
+/// The stages of an estimate: the winning clique, then the inliers.
+const STAGES: Stages = Stages { support: "clique", inliers: "mac" };
+
 impl RobustEstimator for Mac {
     type Error = Error;
 
@@ -364,22 +347,14 @@ impl RobustEstimator for Mac {
     }
 
     fn estimate(&self, matches: &MatchedPoints) -> Result<Estimate> {
-        Ok(self
-            .ranked(matches)?
-            .into_iter()
-            .next()
-            .map_or_else(|| invalid_estimate("mac"), |h| h.into_estimate("clique", "mac")))
+        Ok(best_estimate(self.ranked(matches)?, STAGES))
     }
 
     /// Every candidate clique's hypothesis, best first, near-duplicates of a better one
     /// dropped.
     fn hypotheses(&self, matches: &MatchedPoints, max: usize) -> Result<Vec<Estimate>> {
         let ranked = self.ranked(matches)?;
-        if ranked.is_empty() {
-            return Ok(vec![invalid_estimate("mac")]);
-        }
-        let kept = distinct(ranked, max, self.config.inlier_distance_m);
-        Ok(kept.into_iter().map(|h| h.into_estimate("clique", "mac")).collect())
+        Ok(distinct_estimates(ranked, max, self.config.inlier_distance_m, STAGES))
     }
 }
 

@@ -27,7 +27,9 @@ use msreg_geometry::ports::{Estimate, RobustEstimator};
 use nalgebra::{DMatrix, DVector, Point3};
 use rayon::prelude::*;
 
-use crate::compatibility::{Compatibility, Hypothesis, distinct, invalid_estimate, refit};
+use crate::compatibility::{
+    Compatibility, Hypothesis, Stages, best_estimate, distinct_estimates, refit,
+};
 use crate::error::{Error, Result};
 use crate::kabsch::kabsch_weighted;
 
@@ -137,10 +139,7 @@ impl Sc2 {
     /// at most `seed_ratio · n` (at least one).
     fn seeds(&self, src: &[Point3<f64>], graph: &Compatibility) -> Vec<usize> {
         let n = src.len();
-        let score: Vec<u64> = (0..n)
-            .into_par_iter()
-            .map(|i| graph.neighbours(i).map(|j| u64::from(graph.common(i, j))).sum())
-            .collect();
+        let score = graph.second_order_degrees();
         let r2 = self.config.nms_radius_m * self.config.nms_radius_m;
         let mut seeds: Vec<usize> = (0..n)
             .into_par_iter()
@@ -237,6 +236,9 @@ fn leading_eigenvector(m: &DMatrix<f64>) -> DVector<f64> {
     v
 }
 
+/// The stages of an estimate: the seed's consensus, then the inliers.
+const STAGES: Stages = Stages { support: "consensus", inliers: "sc2" };
+
 impl RobustEstimator for Sc2 {
     type Error = Error;
 
@@ -245,21 +247,13 @@ impl RobustEstimator for Sc2 {
     }
 
     fn estimate(&self, matches: &MatchedPoints) -> Result<Estimate> {
-        Ok(self
-            .ranked(matches)?
-            .into_iter()
-            .next()
-            .map_or_else(|| invalid_estimate("sc2"), |h| h.into_estimate("consensus", "sc2")))
+        Ok(best_estimate(self.ranked(matches)?, STAGES))
     }
 
     /// Every seed's hypothesis, best first, near-duplicates of a better one dropped.
     fn hypotheses(&self, matches: &MatchedPoints, max: usize) -> Result<Vec<Estimate>> {
         let ranked = self.ranked(matches)?;
-        if ranked.is_empty() {
-            return Ok(vec![invalid_estimate("sc2")]);
-        }
-        let kept = distinct(ranked, max, self.config.inlier_distance_m);
-        Ok(kept.into_iter().map(|h| h.into_estimate("consensus", "sc2")).collect())
+        Ok(distinct_estimates(ranked, max, self.config.inlier_distance_m, STAGES))
     }
 }
 

@@ -4,14 +4,12 @@
 //! mesh becomes a registration benchmark with exact poses (issue #20: the object validation
 //! scans of docs/MODELS.md are the split's dragon meshes seen this way).
 
+use clap::Args;
+use msreg_geometry::synthetic::{DepthCamera, ObjectScene, turntable_scans};
+use msreg_udge::sources::load_meshes;
+use nalgebra::UnitQuaternion;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
-
-use clap::Args;
-use msreg_geometry::raycast::MeshBvh;
-use msreg_geometry::synthetic::{DepthCamera, ObjectScene, turntable_scans};
-use nalgebra::{Point3, UnitQuaternion};
 
 /// Arguments of `simulate-scans`.
 #[derive(Debug, Args)]
@@ -64,13 +62,11 @@ pub(crate) fn run(args: &SimulateScansArgs) -> anyhow::Result<ExitCode> {
         max_range_m: f64::INFINITY,
         range_noise_m: args.noise_m,
     };
-    let mesh = msreg_io::read_mesh(&args.mesh)?;
-    let vertices: Vec<Point3<f64>> = mesh.vertices().iter().map(|v| v.cast()).collect();
-    let bvh = Arc::new(MeshBvh::new(&vertices, mesh.triangles())?);
-    let scene = ObjectScene::centred(bvh, args.diagonal_m, UnitQuaternion::identity())?;
-    let half_vertical_fov =
-        ((FOV_DEG.to_radians() / 2.0).tan() * f64::from(h) / f64::from(w.max(1))).atan();
-    let distance_m = FRAMING * (args.diagonal_m / 2.0) / half_vertical_fov.tan();
+    let mesh = load_meshes(std::slice::from_ref(&args.mesh))?.remove(0);
+    let scene = ObjectScene::centred(mesh, args.diagonal_m, UnitQuaternion::identity())?;
+    // The tangent of half the vertical field of view is the horizontal one's times h / w.
+    let tan_half_vertical = (FOV_DEG.to_radians() / 2.0).tan() * f64::from(h) / f64::from(w.max(1));
+    let distance_m = FRAMING * (args.diagonal_m / 2.0) / tan_half_vertical;
     let scans = turntable_scans(
         &scene,
         &camera,
