@@ -7,15 +7,20 @@ set -eu
 X=$1; RUNS=${2:-5}
 D=../shared/data/3dmatch/7-scenes-redkitchen
 uptime
+J=$(mktemp)
 for _ in $(seq "$RUNS"); do
   for d in "fpfh --estimator ransac" "msvconv --estimator teaser"; do
+    # The JSON goes to a file and is read after the run: a reader started beside the run
+    # would take CPU from it.
     # shellcheck disable=SC2086
     RAYON_NUM_THREADS=2 "$X" register $D/cloud_bin_1.ply $D/cloud_bin_0.ply --voxel 0.025 \
-      --descriptor $d --json | python3 -c "
+      --descriptor $d --json > "$J"
+    python3 -c "
 import json, sys
-j = json.load(sys.stdin)
+j = json.load(open(sys.argv[1]))
 print(j['descriptor'], j['n_correspondences'], j['n_inliers'],
-      {k: round(v, 3) for k, v in j['timings_s'].items()})"
+      {k: round(v, 3) for k, v in j['timings_s'].items()})" "$J"
   done
 done
+rm -f "$J"
 uptime

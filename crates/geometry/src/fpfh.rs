@@ -12,7 +12,7 @@ use rayon::prelude::*;
 use crate::cloud::PointCloud;
 use crate::descriptors::Descriptors;
 use crate::error::{Error, Result};
-use crate::neighbors::KdTree3;
+use crate::neighbors::{KdTree3, Neighbor, Neighborhoods};
 use crate::ports::DescriptorExtractor;
 
 /// Bins per angle.
@@ -43,51 +43,82 @@ impl FpfhConfig {
 /// [`Error::MissingAttribute`] without normals, [`Error::TooFewPoints`] for an empty cloud,
 /// [`Error::InvalidParameter`] for a non-positive radius or neighbour count.
 pub fn compute_fpfh(cloud: &PointCloud, config: &FpfhConfig) -> Result<Descriptors> {
-    if !(config.radius_m.is_finite() && config.radius_m > 0.0) || config.max_neighbors == 0 {
+    check_config(config)?;
+    if cloud.normals().is_none() {
+        return Err(Error::MissingAttribute { op: "compute_fpfh", attribute: "normals" });
+    }
+    let tree = KdTree3::new(cloud.positions())?;
+    let neighborhoods =
+        Neighborhoods::search(&tree, cloud.positions(), config.max_neighbors, config.radius_m)?;
+    compute_fpfh_with(cloud, &neighborhoods, config)
+}
+
+/// [`compute_fpfh`] on neighbourhoods searched once for several consumers (the normals'
+/// smaller ones, say): each point reads its neighbours within `config`'s bounds
+/// ([`Neighborhoods::within`]). The same descriptors as [`compute_fpfh`] up to the order of
+/// equidistant neighbours.
+///
+/// # Errors
+/// As [`compute_fpfh`]; [`Error::InvalidParameter`] if `neighborhoods` does not cover
+/// `config`'s bounds, [`Error::LengthMismatch`] if it was searched on another cloud.
+pub fn compute_fpfh_with(
+    cloud: &PointCloud,
+    neighborhoods: &Neighborhoods,
+    config: &FpfhConfig,
+) -> Result<Descriptors> {
+    check_config(config)?;
+    if !neighborhoods.covers(config.max_neighbors, config.radius_m) {
         return Err(Error::InvalidParameter {
             op: "compute_fpfh",
-            name: "radius_m / max_neighbors",
-            value: format!("{} / {}", config.radius_m, config.max_neighbors),
-            reason: "must be positive",
+            name: "neighborhoods",
+            value: format!("{} within {} m", config.max_neighbors, config.radius_m),
+            reason: "the shared search must cover FPFH's neighbourhood",
+        });
+    }
+    if neighborhoods.len() != cloud.len() {
+        return Err(Error::LengthMismatch {
+            op: "compute_fpfh",
+            what: "neighborhoods",
+            got: neighborhoods.len(),
+            expected: cloud.len(),
         });
     }
     let normals = cloud
         .normals()
         .ok_or(Error::MissingAttribute { op: "compute_fpfh", attribute: "normals" })?;
-    let tree = KdTree3::new(cloud.positions())?;
     let positions = cloud.positions();
-    // The neighbourhoods are needed twice (SPFH, then the weighted sum): search once.
-    let neighborhoods: Vec<Vec<(u32, f32)>> = positions
-        .par_iter()
-        .map(|p| {
-            tree.nearest_k_within(p, config.max_neighbors, config.radius_m)
-                .into_iter()
-                .map(|n| (n.index, n.distance_sq))
-                .collect()
-        })
+    let neighbors_of = |i: usize| neighborhoods.within(i, config.max_neighbors, config.radius_m);
+
+    let spfh: Vec<[f32; FPFH_DIM]> = (0..positions.len())
+        .into_par_iter()
+        .map(|i| spfh_of(i, neighbors_of(i), positions, normals))
         .collect();
 
-    let spfh: Vec<[f32; FPFH_DIM]> = neighborhoods
-        .par_iter()
-        .enumerate()
-        .map(|(i, nbrs)| spfh_of(i, nbrs, positions, normals))
-        .collect();
-
-    let data: Vec<f32> = neighborhoods
-        .par_iter()
-        .enumerate()
-        .flat_map_iter(|(i, nbrs)| {
+    let data: Vec<f32> = (0..positions.len())
+        .into_par_iter()
+        .flat_map_iter(|i| {
             let mut feature = [0f32; FPFH_DIM];
             let mut block_sum = [0f32; 3];
-            for &(k, d2) in nbrs {
+            for &Neighbor { index: k, distance_sq: d2 } in neighbors_of(i) {
                 if k as usize == i || d2 == 0.0 {
                     continue;
                 }
+                // Block by block, so that the divisions vectorise; the sums add in the same
+                // order as bin by bin.
                 let s = &spfh[k as usize];
-                for (j, f) in feature.iter_mut().enumerate() {
-                    let v = s[j] / d2;
-                    block_sum[j / BINS] += v;
-                    *f += v;
+                for ((f, s), sum) in
+                    feature.chunks_exact_mut(BINS).zip(s.chunks_exact(BINS)).zip(&mut block_sum)
+                {
+                    let mut v = [0f32; BINS];
+                    for (v, s) in v.iter_mut().zip(s) {
+                        *v = s / d2;
+                    }
+                    for (f, v) in f.iter_mut().zip(&v) {
+                        *f += v;
+                    }
+                    for v in v {
+                        *sum += v;
+                    }
                 }
             }
             for (j, f) in feature.iter_mut().enumerate() {
@@ -103,20 +134,32 @@ pub fn compute_fpfh(cloud: &PointCloud, config: &FpfhConfig) -> Result<Descripto
     Descriptors::new(FPFH_DIM, data)
 }
 
+fn check_config(config: &FpfhConfig) -> Result<()> {
+    if !(config.radius_m.is_finite() && config.radius_m > 0.0) || config.max_neighbors == 0 {
+        return Err(Error::InvalidParameter {
+            op: "compute_fpfh",
+            name: "radius_m / max_neighbors",
+            value: format!("{} / {}", config.radius_m, config.max_neighbors),
+            reason: "must be positive",
+        });
+    }
+    Ok(())
+}
+
 fn spfh_of(
     i: usize,
-    neighbors: &[(u32, f32)],
+    neighbors: &[Neighbor],
     positions: &[Point3<f32>],
     normals: &[Vector3<f32>],
 ) -> [f32; FPFH_DIM] {
     let mut h = [0f32; FPFH_DIM];
-    let others = neighbors.iter().filter(|(k, _)| *k as usize != i).count();
+    let others = neighbors.iter().filter(|n| n.index as usize != i).count();
     if others == 0 {
         return h;
     }
     let increment = 100.0 / others as f32;
-    for &(k, _) in neighbors.iter().filter(|(k, _)| *k as usize != i) {
-        let k = k as usize;
+    for n in neighbors.iter().filter(|n| n.index as usize != i) {
+        let k = n.index as usize;
         let Some([alpha, theta, phi]) =
             pair_features(&positions[i], &normals[i], &positions[k], &normals[k])
         else {
@@ -252,6 +295,36 @@ mod tests {
                 assert!((s - 200.0).abs() < 1e-2, "point {i} block {b}: {s}");
             }
         }
+    }
+
+    #[test]
+    fn one_search_serves_the_normals_their_orientation_and_fpfh() {
+        let bare = PointCloud::new(scene().positions().to_vec());
+        let tree = KdTree3::new(bare.positions()).unwrap();
+        let normal_config = NormalConfig {
+            orientation: crate::normals::NormalOrientation::Consistent { neighbors: 10 },
+            ..NormalConfig::for_voxel(0.03)
+        };
+        let cfg = FpfhConfig::for_voxel(0.03);
+        let apart = estimate_normals(&bare, &tree, &normal_config).unwrap();
+        let shared = Neighborhoods::search(&tree, bare.positions(), 100, cfg.radius_m).unwrap();
+        let normals =
+            crate::normals::estimate_normals_with(&bare, &tree, &shared, &normal_config).unwrap();
+        // No two distances tie in the jittered scene, so the answers are the same bits.
+        assert_eq!(normals, apart);
+        let cloud = bare.with_normals(normals).unwrap();
+        assert_eq!(
+            compute_fpfh_with(&cloud, &shared, &cfg).unwrap(),
+            compute_fpfh(&cloud, &cfg).unwrap()
+        );
+        // A search that does not cover the neighbourhood, or of another cloud, is refused.
+        let small = Neighborhoods::search(&tree, cloud.positions(), 50, cfg.radius_m).unwrap();
+        assert!(compute_fpfh_with(&cloud, &small, &cfg).is_err());
+        let other = Neighborhoods::search(&tree, &cloud.positions()[..10], 100, 0.2).unwrap();
+        assert!(compute_fpfh_with(&cloud, &other, &cfg).is_err());
+        assert!(
+            crate::normals::estimate_normals_with(&cloud, &tree, &other, &normal_config).is_err()
+        );
     }
 
     #[test]

@@ -4,6 +4,7 @@ use std::num::NonZero;
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::Point3;
+use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 
@@ -124,6 +125,72 @@ impl KdTree3 {
     }
 }
 
+/// Every point's neighbours within `radius_m`, at most `max_neighbors`, nearest first: one
+/// search shared by the consumers of smaller neighbourhoods of the same cloud (normals, their
+/// orientation graph, FPFH), each of which reads a prefix ([`Neighborhoods::within`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Neighborhoods {
+    lists: Vec<Vec<Neighbor>>,
+    max_neighbors: usize,
+    radius_m: f32,
+}
+
+impl Neighborhoods {
+    /// The neighbourhoods of `points` in `tree` (usually built on the same points).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for a zero count or a radius that is not positive.
+    pub fn search(
+        tree: &KdTree3,
+        points: &[Point3<f32>],
+        max_neighbors: usize,
+        radius_m: f32,
+    ) -> Result<Self> {
+        if max_neighbors == 0 || !(radius_m.is_finite() && radius_m > 0.0) {
+            return Err(Error::InvalidParameter {
+                op: "Neighborhoods::search",
+                name: "max_neighbors / radius_m",
+                value: format!("{max_neighbors} / {radius_m}"),
+                reason: "must be positive",
+            });
+        }
+        let lists =
+            points.par_iter().map(|p| tree.nearest_k_within(p, max_neighbors, radius_m)).collect();
+        Ok(Self { lists, max_neighbors, radius_m })
+    }
+
+    /// Points searched.
+    pub fn len(&self) -> usize {
+        self.lists.len()
+    }
+
+    /// Whether no point was searched.
+    pub fn is_empty(&self) -> bool {
+        self.lists.is_empty()
+    }
+
+    /// Whether [`Neighborhoods::within`] answers `max_neighbors` within `radius_m` exactly.
+    pub fn covers(&self, max_neighbors: usize, radius_m: f32) -> bool {
+        max_neighbors <= self.max_neighbors && radius_m <= self.radius_m
+    }
+
+    /// Point `i`'s neighbours within `radius_m`, at most `max_neighbors`, nearest first: the
+    /// answer of [`KdTree3::nearest_k_within`] with those bounds when this search
+    /// [`covers`](Neighborhoods::covers) them (up to the order of equidistant points), and a
+    /// prefix of the searched list otherwise. Panics if `i` is out of range.
+    pub fn within(&self, i: usize, max_neighbors: usize, radius_m: f32) -> &[Neighbor] {
+        let list = &self.lists[i];
+        let r2 = radius_m * radius_m;
+        let n = list.iter().take(max_neighbors).take_while(|n| n.distance_sq <= r2).count();
+        &list[..n]
+    }
+
+    /// Point `i`'s searched neighbours, nearest first. Panics if `i` is out of range.
+    pub fn of(&self, i: usize) -> &[Neighbor] {
+        &self.lists[i]
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use rand::{Rng as _, SeedableRng as _};
@@ -167,6 +234,28 @@ mod tests {
             assert!(hybrid.len() <= 5 && hybrid.iter().all(|n| n.distance_sq <= r * r));
             assert_eq!(hybrid.len(), expect.len().min(5));
         }
+    }
+
+    #[test]
+    fn a_shared_search_answers_every_smaller_neighbourhood() {
+        let points = random_points(3000, 9);
+        let tree = KdTree3::new(&points).unwrap();
+        let shared = Neighborhoods::search(&tree, &points, 40, 0.15).unwrap();
+        assert_eq!(shared.len(), points.len());
+        for (k, r) in [(40, 0.15), (10, 0.15), (40, 0.05), (5, 0.08)] {
+            assert!(shared.covers(k, r));
+            for (i, p) in points.iter().enumerate().step_by(13) {
+                assert_eq!(shared.within(i, k, r), tree.nearest_k_within(p, k, r).as_slice());
+            }
+        }
+        assert!(!shared.covers(41, 0.15) && !shared.covers(40, 0.16));
+        // Dense enough that some lists stop at the count, sparse enough that some stop at
+        // the radius.
+        assert!((0..points.len()).any(|i| shared.of(i).len() == 40));
+        assert!((0..points.len()).any(|i| shared.of(i).len() < 40));
+        assert!(Neighborhoods::search(&tree, &points, 0, 0.1).is_err());
+        assert!(Neighborhoods::search(&tree, &points, 5, 0.0).is_err());
+        assert!(Neighborhoods::search(&tree, &points, 5, f32::NAN).is_err());
     }
 
     #[test]

@@ -5,7 +5,7 @@ use rayon::prelude::*;
 
 use crate::cloud::PointCloud;
 use crate::error::{Error, Result};
-use crate::neighbors::KdTree3;
+use crate::neighbors::{KdTree3, Neighborhoods};
 
 /// How the sign of each normal is chosen; PCA alone leaves it arbitrary.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -63,21 +63,45 @@ pub fn estimate_normals(
     tree: &KdTree3,
     config: &NormalConfig,
 ) -> Result<Vec<Vector3<f32>>> {
-    if !(config.radius_m.is_finite() && config.radius_m > 0.0) || config.max_neighbors == 0 {
+    check_config(config)?;
+    let neighborhoods =
+        Neighborhoods::search(tree, cloud.positions(), config.max_neighbors, config.radius_m)?;
+    estimate_normals_with(cloud, tree, &neighborhoods, config)
+}
+
+/// [`estimate_normals`] on neighbourhoods searched once for several consumers (FPFH's
+/// larger ones, say): each point's fit reads its neighbours within `config`'s bounds
+/// ([`Neighborhoods::within`]), and the orientation graph its nearest, searching `tree` only
+/// for a point whose list is shorter than the graph's degree. The same normals as
+/// [`estimate_normals`] up to the order of equidistant neighbours.
+///
+/// # Errors
+/// As [`estimate_normals`]; [`Error::InvalidParameter`] if `neighborhoods` does not cover
+/// `config`'s bounds, [`Error::LengthMismatch`] if it was searched on another cloud.
+pub fn estimate_normals_with(
+    cloud: &PointCloud,
+    tree: &KdTree3,
+    neighborhoods: &Neighborhoods,
+    config: &NormalConfig,
+) -> Result<Vec<Vector3<f32>>> {
+    check_config(config)?;
+    if !neighborhoods.covers(config.max_neighbors, config.radius_m) {
         return Err(Error::InvalidParameter {
             op: "estimate_normals",
-            name: "radius_m / max_neighbors",
-            value: format!("{} / {}", config.radius_m, config.max_neighbors),
-            reason: "must be positive",
+            name: "neighborhoods",
+            value: format!("{} within {} m", config.max_neighbors, config.radius_m),
+            reason: "the shared search must cover the normals' neighbourhood",
         });
     }
-    if tree.len() != cloud.len() {
-        return Err(Error::LengthMismatch {
-            op: "estimate_normals",
-            what: "tree",
-            got: tree.len(),
-            expected: cloud.len(),
-        });
+    for (what, len) in [("tree", tree.len()), ("neighborhoods", neighborhoods.len())] {
+        if len != cloud.len() {
+            return Err(Error::LengthMismatch {
+                op: "estimate_normals",
+                what,
+                got: len,
+                expected: cloud.len(),
+            });
+        }
     }
     let centroid = cloud.centroid().map(|c| c.cast::<f32>()).unwrap_or_else(Point3::origin);
     let viewpoint = match config.orientation {
@@ -87,8 +111,9 @@ pub fn estimate_normals(
     let positions = cloud.positions();
     let mut normals: Vec<Vector3<f32>> = positions
         .par_iter()
-        .map(|p| {
-            let neighbors = tree.nearest_k_within(p, config.max_neighbors, config.radius_m);
+        .enumerate()
+        .map(|(i, p)| {
+            let neighbors = neighborhoods.within(i, config.max_neighbors, config.radius_m);
             let n = if neighbors.len() < 3 {
                 Vector3::z()
             } else {
@@ -98,9 +123,21 @@ pub fn estimate_normals(
         })
         .collect();
     if let NormalOrientation::Consistent { neighbors } = config.orientation {
-        orient_consistently(positions, &mut normals, tree, neighbors, centroid)?;
+        orient_consistently(positions, &mut normals, tree, neighborhoods, neighbors, centroid)?;
     }
     Ok(normals)
+}
+
+fn check_config(config: &NormalConfig) -> Result<()> {
+    if !(config.radius_m.is_finite() && config.radius_m > 0.0) || config.max_neighbors == 0 {
+        return Err(Error::InvalidParameter {
+            op: "estimate_normals",
+            name: "radius_m / max_neighbors",
+            value: format!("{} / {}", config.radius_m, config.max_neighbors),
+            reason: "must be positive",
+        });
+    }
+    Ok(())
 }
 
 /// [`NormalOrientation::Consistent`]: Prim's minimum spanning tree of the graph joining each
@@ -112,6 +149,7 @@ fn orient_consistently(
     positions: &[Point3<f32>],
     normals: &mut [Vector3<f32>],
     tree: &KdTree3,
+    neighborhoods: &Neighborhoods,
     k: usize,
     centroid: Point3<f32>,
 ) -> Result<()> {
@@ -130,11 +168,12 @@ fn orient_consistently(
         .par_iter()
         .enumerate()
         .map(|(i, p)| {
-            tree.nearest_k(p, k + 1)
-                .into_iter()
-                .map(|n| n.index)
-                .filter(|&j| j as usize != i)
-                .collect()
+            // A searched list of at least k + 1 starts with the k + 1 nearest points: any
+            // nearer point lies within its radius, so in the list.
+            let searched = neighborhoods.of(i);
+            let nearest =
+                if searched.len() > k { searched[..=k].to_vec() } else { tree.nearest_k(p, k + 1) };
+            nearest.into_iter().map(|n| n.index).filter(|&j| j as usize != i).collect()
         })
         .collect();
     // Weights lie in [0, 1]: their bit patterns order like the values.

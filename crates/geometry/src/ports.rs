@@ -52,6 +52,15 @@ pub trait DescriptorExtractor {
         let _ = (cloud, at);
         None
     }
+
+    /// Whether [`DescriptorExtractor::describe`] reads the normals of the cloud it is given.
+    /// A pipeline orients the normals of a cloud it describes (a spanning tree over the
+    /// cloud, so that their signs do not depend on the frame) only when this says so; normals
+    /// it keeps for point-to-plane ICP alone need no orientation, as ICP ignores their sign.
+    /// `true` (the default) unless the extractor reads positions only.
+    fn reads_normals(&self) -> bool {
+        true
+    }
 }
 
 /// Matches source descriptors to target descriptors.

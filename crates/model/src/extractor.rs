@@ -76,6 +76,12 @@ impl DescriptorExtractor for MsSvConvExtractor {
         }
         Some(self.model.forward_at(cloud.positions(), at).and_then(|f| to_descriptors(&f)))
     }
+
+    /// `false`: the network reads positions only (its FPFH inputs estimate their own normals
+    /// on their own grids).
+    fn reads_normals(&self) -> bool {
+        false
+    }
 }
 
 /// The rows of an `N × dim` feature tensor as descriptors.

@@ -7,9 +7,9 @@
 //! (propagated over the surface, each part facing its centroid).
 
 use msreg_geometry::PointCloud;
-use msreg_geometry::fpfh::{FPFH_DIM, FpfhConfig, compute_fpfh};
-use msreg_geometry::neighbors::{KdTree3, Neighbor};
-use msreg_geometry::normals::{NormalConfig, NormalOrientation, estimate_normals};
+use msreg_geometry::fpfh::{FPFH_DIM, FpfhConfig, compute_fpfh_with};
+use msreg_geometry::neighbors::{KdTree3, Neighbor, Neighborhoods};
+use msreg_geometry::normals::{NormalConfig, NormalOrientation, estimate_normals_with};
 use msreg_geometry::voxel::{VoxelMode, voxelize};
 use nalgebra::Point3;
 use rayon::prelude::*;
@@ -88,12 +88,20 @@ fn rows_at(
         max_neighbors: NORMAL_NEIGHBORS,
         orientation: NormalOrientation::Consistent { neighbors: ORIENTATION_NEIGHBORS },
     };
-    let normals = estimate_normals(&coarse, &tree, &normal_config)?;
     let fpfh_config = FpfhConfig {
         radius_m: (input.feature_radius_voxels as f32) * voxel_m,
         max_neighbors: FPFH_NEIGHBORS,
     };
-    let histograms = compute_fpfh(&coarse.with_normals(normals)?, &fpfh_config)?;
+    // One search serves the normals, their orientation graph and FPFH.
+    let neighborhoods = Neighborhoods::search(
+        &tree,
+        coarse.positions(),
+        NORMAL_NEIGHBORS.max(FPFH_NEIGHBORS),
+        normal_config.radius_m.max(fpfh_config.radius_m),
+    )?;
+    let normals = estimate_normals_with(&coarse, &tree, &neighborhoods, &normal_config)?;
+    let histograms =
+        compute_fpfh_with(&coarse.with_normals(normals)?, &neighborhoods, &fpfh_config)?;
     let voxel_rows: Vec<[f32; FPFH_INPUT_DIM]> =
         (0..histograms.len()).map(|v| hellinger(histograms.row(v))).collect();
     let row_of = |i: usize| {

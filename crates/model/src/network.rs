@@ -20,6 +20,10 @@ use crate::voxelize::voxelize_batch;
 const LEAKY_SLOPE: f64 = 0.2;
 /// Added to norms before dividing, as the reference does.
 const NORM_EPS: f64 = 1e-20;
+/// Rows per block of [`MsSvConv::forward_at`]'s fusion: 512 rows of the widest tensor it
+/// makes (three grids' 33 columns) stay under the 64 Ki elements from which candle 0.11
+/// parallelises an element-wise operation on its own pool.
+const FUSE_BLOCK_ROWS: usize = 512;
 
 /// `LeakyReLU(BN(Linear(x)))` over rows (TP3D's `MLP` block).
 #[derive(Debug, Clone)]
@@ -255,13 +259,33 @@ impl MsSvConv {
         let per_grid = self
             .fpfh_grids(input)
             .par_iter()
-            .map(|&grid_m| {
-                let rows = fpfh_input_rows_at(cloud, at, grid_m, input)?;
-                Ok(Tensor::from_vec(rows, (at.len(), FPFH_INPUT_DIM), &self.device)?)
+            .map(|&grid_m| fpfh_input_rows_at(cloud, at, grid_m, input))
+            .collect::<Result<Vec<_>>>()?;
+        // The fusion in blocks of rows, in parallel: a block is small enough that candle runs
+        // each of its element-wise operations on the calling thread. Over the whole subset
+        // it hands them to its own pool, and that hand-off, while the pipeline's threads
+        // describe the other cloud, costs several times the arithmetic of this small network.
+        let blocks = (0..at.len())
+            .step_by(FUSE_BLOCK_ROWS)
+            .collect::<Vec<_>>()
+            .into_par_iter()
+            .map(|start| {
+                let rows = start..at.len().min(start + FUSE_BLOCK_ROWS);
+                let width = per_grid.len() * FPFH_INPUT_DIM;
+                let values: Vec<f32> = rows
+                    .clone()
+                    .flat_map(|r| {
+                        per_grid
+                            .iter()
+                            .flat_map(move |g| &g[r * FPFH_INPUT_DIM..(r + 1) * FPFH_INPUT_DIM])
+                    })
+                    .copied()
+                    .collect();
+                let histograms = Tensor::from_vec(values, (rows.len(), width), &self.device)?;
+                self.fuse(std::slice::from_ref(&histograms), Some(&histograms), false)
             })
             .collect::<Result<Vec<_>>>()?;
-        let histograms = Tensor::cat(&per_grid, 1)?;
-        self.fuse(std::slice::from_ref(&histograms), Some(&histograms), false)
+        Ok(Tensor::cat(&blocks, 0)?)
     }
 
     /// The grids an FPFH input is computed at: each model grid with `per_grid`, else the

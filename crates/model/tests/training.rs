@@ -365,7 +365,9 @@ fn a_histogram_only_network_has_no_unet_and_describes_a_turned_cloud_alike() {
     assert!(close * 100 >= placed.len() * 98, "{close} of {} points within cos 0.99", placed.len());
     // Each point's descriptor reads its own inputs only, so a subset is described alone,
     // row for row as the whole cloud's (the learned pipeline describes what it matches).
-    let at: Vec<u32> = (0..placed.len() as u32).rev().step_by(7).collect();
+    let at: Vec<u32> = (0..placed.len() as u32).rev().step_by(2).collect();
+    // More than one of the fusion's 512-row blocks, so their seams are checked too.
+    assert!(at.len() > 2 * 512, "{} points", at.len());
     let subset = trainer.extractor().describe_points(&placed, &at).unwrap().unwrap();
     assert_eq!(subset.len(), at.len());
     for (k, &i) in at.iter().enumerate() {

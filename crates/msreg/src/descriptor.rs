@@ -204,6 +204,13 @@ impl DescriptorExtractor for AnyDescriptor {
         };
         Some(described)
     }
+
+    fn reads_normals(&self) -> bool {
+        match self {
+            Self::Fpfh(f) => f.reads_normals(),
+            Self::MsSvConv(m, _) => m.reads_normals(),
+        }
+    }
 }
 
 #[cfg(test)]

@@ -133,7 +133,11 @@ pub fn ransac_config(config: &PipelineConfig) -> RansacConfig {
 /// The pipeline's TEASER: the paper's evaluation settings (SPEC §4.2) with the noise bound
 /// of [`PipelineConfig::teaser_noise_bound_m`]. Start from it to change one parameter.
 pub fn teaser_config(config: &PipelineConfig) -> TeaserConfig {
-    TeaserConfig { noise_bound_m: config.teaser_noise_bound_m(), ..TeaserConfig::paper_3dmatch() }
+    TeaserConfig {
+        noise_bound_m: config.teaser_noise_bound_m(),
+        polish: true,
+        ..TeaserConfig::paper_3dmatch()
+    }
 }
 
 impl RobustEstimator for AnyEstimator {

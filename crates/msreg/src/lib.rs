@@ -44,6 +44,6 @@ pub use estimator::{AnyEstimator, EstimatorKind};
 pub use pipeline::{
     AnyMatcher, ClassicalPipeline, ConfigurablePipeline, Estimated, Evaluation, Outcome, Pipeline,
     Prepared, StageTimings, classical, classical_with, downsample_with_normals, evaluate,
-    learned_with, prepare, thin_for_matching,
+    learned_with, prepare, prepare_for, thin_for_matching,
 };
 pub use registration::{Registered, Registration, RegistrationBuilder};

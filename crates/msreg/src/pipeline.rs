@@ -151,11 +151,29 @@ pub fn downsample_with_normals(
     Ok(down.with_normals(normals)?)
 }
 
-/// Voxelises `cloud` at the FPFH and base voxels of `config`, with normals on both.
+/// Voxelises `cloud` at the FPFH and base voxels of `config`, with normals on both, for a
+/// descriptor that reads the normals of the cloud it describes: [`prepare_for`] with `true`.
 ///
 /// # Errors
 /// If the cloud is empty, spans too many voxels, or the configuration is invalid.
 pub fn prepare(cloud: &PointCloud, config: &PipelineConfig) -> Result<Prepared> {
+    prepare_for(cloud, config, true)
+}
+
+/// Voxelises `cloud` at the FPFH and base voxels of `config`, with normals on both;
+/// `described_normals` says whether the descriptor reads the normals of the cloud it
+/// describes ([`DescriptorExtractor::reads_normals`]). Normals a descriptor reads are
+/// oriented as [`PipelineConfig::normals_towards`] says; the others serve point-to-plane ICP
+/// alone, which ignores their sign, so they skip [`NormalsTowards::Consistent`]'s spanning
+/// tree and face the centroid instead (the other rules cost nothing and are kept).
+///
+/// # Errors
+/// If the cloud is empty, spans too many voxels, or the configuration is invalid.
+pub fn prepare_for(
+    cloud: &PointCloud,
+    config: &PipelineConfig,
+    described_normals: bool,
+) -> Result<Prepared> {
     config.check()?;
     let fpfh_voxel = config.fpfh_voxel_m();
     // A base-grid descriptor reads neither the FPFH grid nor its normals.
@@ -168,13 +186,18 @@ pub fn prepare(cloud: &PointCloud, config: &PipelineConfig) -> Result<Prepared> 
         )?),
         DescribeAt::BaseGrid => None,
     };
+    let fine_read = config.describe_at == DescribeAt::BaseGrid && described_normals;
+    let fine_towards = match config.normals_towards {
+        NormalsTowards::Consistent if !fine_read => NormalsTowards::Centroid,
+        towards => towards,
+    };
     Ok(Prepared {
         coarse,
         fine: downsample_with_normals(
             cloud,
             config.base_voxel_m,
             2.0 * config.base_voxel_m,
-            config.normals_towards,
+            fine_towards,
         )?,
     })
 }
@@ -375,6 +398,15 @@ where
     E: RobustEstimator,
     R: Refiner,
 {
+    /// Stage 1: voxelises `cloud` and estimates normals ([`prepare_for`]), orienting the
+    /// described cloud's normals only when this pipeline's descriptor reads them.
+    ///
+    /// # Errors
+    /// As [`prepare_for`].
+    pub fn prepare(&self, cloud: &PointCloud, config: &PipelineConfig) -> Result<Prepared> {
+        prepare_for(cloud, config, self.extractor.reads_normals())
+    }
+
     /// Stage 2: describes the cloud of `prepared` that `config` says the descriptor sees.
     ///
     /// # Errors
@@ -573,7 +605,11 @@ where
     ) -> Result<Outcome> {
         let mut timings = StageTimings::default();
         let clock = Instant::now();
-        let (src_p, tgt_p) = rayon::join(|| prepare(src, config), || prepare(tgt, config));
+        let described_normals = self.extractor.reads_normals();
+        let (src_p, tgt_p) = rayon::join(
+            || prepare_for(src, config, described_normals),
+            || prepare_for(tgt, config, described_normals),
+        );
         let (src_p, tgt_p) =
             (src_p.map_err(|e| e.on("source"))?, tgt_p.map_err(|e| e.on("target"))?);
         timings.preprocess = clock.elapsed().as_secs_f64();
@@ -707,6 +743,65 @@ mod tests {
         ) -> Option<std::result::Result<Descriptors, Self::Error>> {
             self.subsets.then(|| self.describe(cloud)?.select(at))
         }
+    }
+
+    /// [`Coordinates`] declaring that it reads positions only.
+    struct PositionsOnly;
+
+    impl DescriptorExtractor for PositionsOnly {
+        type Error = msreg_geometry::Error;
+
+        fn name(&self) -> &str {
+            "positions-only"
+        }
+
+        fn describe(&self, cloud: &PointCloud) -> std::result::Result<Descriptors, Self::Error> {
+            Coordinates { subsets: false }.describe(cloud)
+        }
+
+        fn reads_normals(&self) -> bool {
+            false
+        }
+    }
+
+    /// Whether every normal of `cloud` faces its centroid.
+    fn faces_centroid(cloud: &PointCloud) -> bool {
+        let c = cloud.centroid().unwrap().cast::<f32>();
+        cloud.positions().iter().zip(cloud.normals().unwrap()).all(|(p, n)| n.dot(&(c - p)) >= 0.0)
+    }
+
+    #[test]
+    fn only_normals_a_descriptor_reads_are_oriented_over_the_surface() {
+        let pair = demo_pair(2).unwrap();
+        let base = PipelineConfig::for_base_voxel(0.05, 0);
+        assert_eq!(base.normals_towards, NormalsTowards::Consistent);
+        let at_base = PipelineConfig { describe_at: DescribeAt::BaseGrid, ..base.clone() };
+        let consistent = prepare(&pair.src, &at_base).unwrap().fine;
+        // The fixture has normals that consistent orientation turns away from the centroid,
+        // so facing the centroid tells the two rules apart.
+        assert!(!faces_centroid(&consistent));
+        let with = |extractor_reads: bool, config: &PipelineConfig| {
+            prepare_for(&pair.src, config, extractor_reads).unwrap()
+        };
+        assert_eq!(with(true, &at_base).fine, consistent);
+        let unread = with(false, &at_base).fine;
+        assert!(faces_centroid(&unread));
+        // The same points and, up to sign, the same normals.
+        assert_eq!(unread.positions(), consistent.positions());
+        for (a, b) in unread.normals().unwrap().iter().zip(consistent.normals().unwrap()) {
+            assert!((a.dot(b).abs() - 1.0).abs() < 1e-5);
+        }
+        // The pipeline asks its descriptor.
+        let pipeline = classical(&at_base).unwrap();
+        let reads = pipeline.with_extractor(Coordinates { subsets: false });
+        assert_eq!(reads.prepare(&pair.src, &at_base).unwrap().fine, consistent);
+        let ignores = classical(&at_base).unwrap().with_extractor(PositionsOnly);
+        assert!(faces_centroid(&ignores.prepare(&pair.src, &at_base).unwrap().fine));
+        // At the FPFH grid the described cloud is the coarse one: the base grid's normals
+        // serve ICP alone.
+        let prepared = with(true, &base);
+        assert!(faces_centroid(&prepared.fine));
+        assert!(!faces_centroid(prepared.coarse.as_ref().unwrap()));
     }
 
     #[test]

@@ -419,6 +419,21 @@ mod tests {
         assert_eq!(run(1), run(2));
     }
 
+    /// The pipeline orients no normal that ICP alone reads: that is sound only while the
+    /// point-to-plane result does not depend on their signs.
+    #[test]
+    fn point_to_plane_ignores_the_signs_of_the_normals() {
+        let (src, tgt) = surface_pair(&small_motion());
+        let normals = tgt.normals().unwrap();
+        let flipped: Vec<_> =
+            normals.iter().enumerate().map(|(i, n)| if i % 3 == 0 { -n } else { *n }).collect();
+        let tgt_flipped = PointCloud::new(tgt.positions().to_vec()).with_normals(flipped).unwrap();
+        let config = IcpConfig::point_to_plane(0.2);
+        let (a, b) = (refine(config.clone(), &src, &tgt), refine(config, &src, &tgt_flipped));
+        assert!(a.converged && a.iterations > 1);
+        assert_eq!(a, b);
+    }
+
     #[test]
     fn point_to_plane_needs_target_normals() {
         let (src, tgt) = surface_pair(&small_motion());

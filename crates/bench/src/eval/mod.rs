@@ -3,7 +3,7 @@
 //! per-scene table, and the comparison charts of [`plots`] (../shared/SPEC.md §4.1).
 //!
 //! Per pair, on the clouds the loader returns:
-//! 1. each fragment is voxelised with normals and described ([`msreg::prepare`],
+//! 1. each fragment is voxelised with normals and described ([`msreg::Pipeline::prepare`],
 //!    the chosen [`AnyDescriptor`]), or read from the [`cache`];
 //! 2. **FMR**: `num_points` random points per cloud, mutual nearest neighbours in descriptor
 //!    space, inlier ratio at τ1 ([`crate::metrics::pair_match_stats`]);
@@ -43,7 +43,7 @@ use msreg::estimator::teaser_config;
 use msreg::pipeline::configured;
 use msreg::{
     AnyDescriptor, AnyEstimator, ConfigurablePipeline, DescribeAt, DescriptorChoice, EstimatorKind,
-    NormalsTowards, PipelineConfig, auto_base_voxel_for_pair, prepare,
+    NormalsTowards, PipelineConfig, auto_base_voxel_for_pair,
 };
 use results::{ResultWriter, read_finished};
 
@@ -662,8 +662,9 @@ fn describe(
         .with_context(|| format!("fragment {}", fragment.source.path().display()))?;
     let load_s = clock.elapsed().as_secs_f64();
     let clock = Instant::now();
-    let prepared =
-        prepare(&cloud, p).with_context(|| format!("preparing fragment {}", fragment.id))?;
+    let prepared = pipeline
+        .prepare(&cloud, p)
+        .with_context(|| format!("preparing fragment {}", fragment.id))?;
     let preprocess_s = clock.elapsed().as_secs_f64();
     let clock = Instant::now();
     let descriptors = pipeline.describe(&prepared, p)?;

@@ -117,6 +117,9 @@ struct TeaserArgs {
     /// GNC-TLS cost-change threshold, m².
     #[arg(long, default_value_t = 1e-12)]
     rotation_cost_threshold: f64,
+    /// Keep TEASER++'s voted translation: no least-squares refit on the translation inliers.
+    #[arg(long)]
+    no_polish: bool,
 }
 
 impl TeaserArgs {
@@ -138,6 +141,7 @@ impl TeaserArgs {
             rotation_gnc_factor: self.rotation_gnc_factor,
             rotation_max_iterations: self.rotation_max_iterations,
             rotation_cost_threshold_m2: self.rotation_cost_threshold,
+            polish: defaults.polish && !self.no_polish,
         }
     }
 }

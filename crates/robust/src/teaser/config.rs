@@ -66,12 +66,17 @@ pub struct TeaserConfig {
     /// GNC-TLS stops when the cost changes by less than this between two iterations, m².
     /// Finite and non-negative.
     pub rotation_cost_threshold_m2: f64,
+    /// Refit the rotation and translation by least squares (Kabsch) on the translation
+    /// inliers, with a known scale. Not a TEASER++ step: its translation is voted per axis,
+    /// coarser than the inliers fix it, and a refinement that starts from the refit
+    /// converges in fewer iterations. The presets leave it off (TEASER++'s output).
+    pub polish: bool,
 }
 
 impl TeaserConfig {
     /// The TEASER++ call of the MS-SVConv evaluation (SPEC §4.2): noise bound 0.1 m,
     /// cbar2 1, known scale, exact max clique with TEASER++'s 3600 s limit, chain rotation
-    /// graph, GNC-TLS factor 1.4, 100 iterations, cost threshold 1e-12.
+    /// graph, GNC-TLS factor 1.4, 100 iterations, cost threshold 1e-12, no polish.
     pub fn paper_3dmatch() -> Self {
         Self {
             noise_bound_m: 0.1,
@@ -83,6 +88,7 @@ impl TeaserConfig {
             rotation_gnc_factor: 1.4,
             rotation_max_iterations: 100,
             rotation_cost_threshold_m2: 1e-12,
+            polish: false,
         }
     }
 

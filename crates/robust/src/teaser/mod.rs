@@ -12,7 +12,13 @@
 //! 4. [`invariants`] + [`rotation`]: GNC-TLS rotation over the clique's chain (or complete)
 //!    translation-invariant measurements, target side divided by the scale, noise bound
 //!    `2·β₀/s`;
-//! 5. [`translation`]: component-wise scalar TLS over `dst_k − s·R·src_k` on the clique.
+//! 5. [`translation`]: component-wise scalar TLS over `dst_k − s·R·src_k` on the clique;
+//! 6. with [`TeaserConfig::polish`] (not a TEASER++ step; off in the presets, on in the
+//!    registration pipeline) and a known scale: the least-squares motion of the
+//!    translation inliers, refitted on those it maps within `β₀` until that set settles.
+//!    The voted translation is only as fine as the noise bound allows (4.6° and 9.8 cm
+//!    from the ICP result on redkitchen 1 → 0 with the learned matches, 0.8° and 0.9 cm
+//!    polished), and ICP from the polished motion converges in fewer iterations.
 //!
 //! The [`Estimate`] lists the inliers of the three stages, as correspondence indices:
 //! `"max_clique"` (the clique), `"rotation"` (the clique members that are an endpoint of at
@@ -49,7 +55,7 @@ pub use self::config::{MaxCliqueMode, RotationTimGraph, ScaleMode, TeaserConfig}
 use self::graph::ConsistencyGraph;
 use self::rotation::{GncTlsParams, gnc_tls_rotation};
 use crate::error::{Error, Result};
-use crate::kabsch::RANK_TOLERANCE;
+use crate::kabsch::{RANK_TOLERANCE, fit_unchecked};
 
 /// Fewest correspondences TEASER attempts: a rigid transform needs three points.
 pub const MIN_CORRESPONDENCES: usize = 3;
@@ -67,6 +73,8 @@ pub struct StageTimings {
     pub rotation: Duration,
     /// Translation TLS.
     pub translation: Duration,
+    /// The least-squares refit ([`TeaserConfig::polish`]; zero without it).
+    pub polish: Duration,
     /// The whole run, input checks included.
     pub total: Duration,
 }
@@ -150,6 +158,9 @@ impl Teaser {
         }
         if outcome.translation_inliers.len() < MIN_CORRESPONDENCES {
             return Ok(outcome.invalid("fewer than 3 translation inliers"));
+        }
+        if self.config.polish && self.config.scale == ScaleMode::Known {
+            polish(src, dst, self.config.noise_bound_m, &mut outcome);
         }
         Ok(outcome.finish(None))
     }
@@ -295,6 +306,37 @@ impl RobustEstimator for Teaser {
     }
 }
 
+/// [`TeaserConfig::polish`]: the least-squares motion of the translation inliers in place of
+/// the voted one, refitted on those of them it maps within the noise bound until that set
+/// settles; the inlier sets stay.
+fn polish(src: &[Point3<f64>], dst: &[Point3<f64>], noise_bound_m: f64, outcome: &mut Partial) {
+    let stage = Instant::now();
+    let mut kept = outcome.translation_inliers.clone();
+    for _ in 0..POLISH_ROUNDS {
+        let (p, q): (Vec<_>, Vec<_>) =
+            kept.iter().map(|&k| (src[k as usize], dst[k as usize])).unzip();
+        // The rotation stage checked that the inliers are not collinear; a fit that still
+        // fails leaves the motion as it is.
+        let Ok(fit) = fit_unchecked("teaser polish", &p, &q, None) else { break };
+        outcome.rotation = fit.rotation.to_rotation_matrix();
+        outcome.translation = fit.translation.vector;
+        let within: Vec<u32> = outcome
+            .translation_inliers
+            .iter()
+            .copied()
+            .filter(|&k| (fit * src[k as usize] - dst[k as usize]).norm() <= noise_bound_m)
+            .collect();
+        if within == kept || within.len() < MIN_CORRESPONDENCES {
+            break;
+        }
+        kept = within;
+    }
+    outcome.timings.polish = stage.elapsed();
+}
+
+/// Most refits of [`polish`].
+const POLISH_ROUNDS: usize = 5;
+
 /// The outcome under construction: every stage fills its part, and an early exit turns
 /// what exists into an invalid [`TeaserOutcome`].
 struct Partial {
@@ -339,6 +381,7 @@ impl Partial {
 
     fn finish(mut self, invalid_reason: Option<&'static str>) -> TeaserOutcome {
         self.timings.total = self.started.elapsed();
+        tracing::debug!(timings = ?self.timings, clique = self.clique.len(), "teaser finished");
         let rotation = UnitQuaternion::from_rotation_matrix(&self.rotation);
         let stages = vec![
             StageInliers { stage: "max_clique", inliers: self.clique },
@@ -400,6 +443,42 @@ mod tests {
         assert!(outcome.clique_proven_maximum && !outcome.clique_timed_out);
         assert!(est.inliers.len() >= 45);
         assert!((outcome.scale - 1.0).abs() < f64::EPSILON);
+    }
+
+    #[test]
+    fn the_polish_is_the_least_squares_motion_of_the_same_inliers() {
+        let problem = synthetic_matches(&SyntheticMatchesConfig::cube(500, 0.9, 1)).unwrap();
+        let voted = teaser(0.05).run(&problem.matches).unwrap().estimate;
+        let config = TeaserConfig { polish: true, ..teaser(0.05).config().clone() };
+        let polished = Teaser::new(config).unwrap().run(&problem.matches).unwrap().estimate;
+        assert!(voted.valid && polished.valid);
+        assert_eq!(polished.inliers, voted.inliers);
+        assert_eq!(polished.stages, voted.stages);
+        let (src, tgt) = (problem.matches.src(), problem.matches.tgt());
+        let (p, q): (Vec<_>, Vec<_>) =
+            voted.inliers.iter().map(|&k| (src[k as usize], tgt[k as usize])).unzip();
+        let fit = crate::kabsch::kabsch(&p, &q).unwrap();
+        assert!(rotation_error_deg(&polished.t_tgt_from_src, &fit) < 1e-9);
+        assert!(translation_error_m(&polished.t_tgt_from_src, &fit) < 1e-12);
+        let sse = |t: &Isometry3<f64>| {
+            p.iter().zip(&q).map(|(a, b)| (t * a - b).norm_squared()).sum::<f64>()
+        };
+        assert!(
+            sse(&polished.t_tgt_from_src) < sse(&voted.t_tgt_from_src),
+            "{} against {}",
+            sse(&polished.t_tgt_from_src),
+            sse(&voted.t_tgt_from_src)
+        );
+        // With an estimated scale the voted motion stays: a rigid fit would ignore the scale.
+        let config = TeaserConfig { polish: true, scale: ScaleMode::Estimate, ..config_of(0.05) };
+        let scaled = Teaser::new(config).unwrap().run(&problem.matches).unwrap();
+        let unpolished = TeaserConfig { scale: ScaleMode::Estimate, ..config_of(0.05) };
+        let reference = Teaser::new(unpolished).unwrap().run(&problem.matches).unwrap();
+        assert_eq!(scaled.estimate.t_tgt_from_src, reference.estimate.t_tgt_from_src);
+    }
+
+    fn config_of(noise_bound_m: f64) -> TeaserConfig {
+        teaser(noise_bound_m).config().clone()
     }
 
     #[test]
