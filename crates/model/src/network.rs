@@ -265,9 +265,9 @@ impl MsSvConv {
         // each of its element-wise operations on the calling thread. Over the whole subset
         // it hands them to its own pool, and that hand-off, while the pipeline's threads
         // describe the other cloud, costs several times the arithmetic of this small network.
-        let blocks = (0..at.len())
-            .step_by(FUSE_BLOCK_ROWS)
-            .collect::<Vec<_>>()
+        // An empty subset is one empty block: a (0 × descriptor) answer, not an error.
+        let starts: Vec<usize> = (0..at.len().max(1)).step_by(FUSE_BLOCK_ROWS).collect();
+        let blocks = starts
             .into_par_iter()
             .map(|start| {
                 let rows = start..at.len().min(start + FUSE_BLOCK_ROWS);

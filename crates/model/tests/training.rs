@@ -374,6 +374,7 @@ fn a_histogram_only_network_has_no_unet_and_describes_a_turned_cloud_alike() {
         let gap = subset.row(k).iter().zip(a.row(i as usize)).map(|(x, y)| (x - y).abs());
         assert!(gap.fold(0f32, f32::max) < 1e-5, "point {i} described apart differs");
     }
+    assert_eq!(trainer.extractor().describe_points(&placed, &[]).unwrap().unwrap().len(), 0);
     let past = [placed.len() as u32];
     assert!(trainer.extractor().describe_points(&placed, &past).unwrap().is_err());
     let unet = Trainer::new(&tiny_config(), quick_config(1)).unwrap();
