@@ -6,6 +6,7 @@
 # protocol; each source under a seeded SO(3) rotation, seeds 0, 1 and 2 (docs/MODELS.md).
 # usage: bench/eval/validation.sh BIN OUT METHOD [PROTOCOLS]
 #   METHOD: fpfh | a model file (or checkpoint); PROTOCOLS: any of "V1 V2 O" (default all)
+#   SEEDS="0 1 2 3 4" bench/eval/validation.sh ...: other seeds (default 0 1 2)
 set -eu
 X=$1; O=$2; M=$3; P=${4:-"V1 V2 O"}
 D=../shared/data
@@ -19,7 +20,7 @@ for r in 3 4; do
     "$D/meshes/misc/dragon_vrip_res$r.ply.gz" --out "$S/dragon-res$r" --views 4 --step-deg 45 --seed $r
 done
 V="--dataset pairs --root . --pairs configs/eval/validation-self-pairs.txt --voxel 0.025 --refine"
-for s in 0 1 2; do
+for s in ${SEEDS:-0 1 2}; do
   for p in $P; do
     # shellcheck disable=SC2086
     case $p in
