@@ -5,7 +5,7 @@ use rayon::prelude::*;
 
 use crate::cloud::PointCloud;
 use crate::error::{Error, Result};
-use crate::neighbors::{KdTree3, Neighborhoods};
+use crate::neighbors::{KdTree3, Neighbor, Neighborhoods};
 
 /// How the sign of each normal is chosen; PCA alone leaves it arbitrary.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -171,9 +171,14 @@ fn orient_consistently(
             // A searched list of at least k + 1 starts with the k + 1 nearest points: any
             // nearer point lies within its radius, so in the list.
             let searched = neighborhoods.of(i);
-            let nearest =
-                if searched.len() > k { searched[..=k].to_vec() } else { tree.nearest_k(p, k + 1) };
-            nearest.into_iter().map(|n| n.index).filter(|&j| j as usize != i).collect()
+            let others = |n: &[Neighbor]| -> Vec<u32> {
+                n.iter().map(|n| n.index).filter(|&j| j as usize != i).collect()
+            };
+            if searched.len() > k {
+                others(&searched[..=k])
+            } else {
+                others(&tree.nearest_k(p, k + 1))
+            }
         })
         .collect();
     // Weights lie in [0, 1]: their bit patterns order like the values.

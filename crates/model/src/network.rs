@@ -267,11 +267,11 @@ impl MsSvConv {
         // describe the other cloud, costs several times the arithmetic of this small network.
         // An empty subset is one empty block: a (0 × descriptor) answer, not an error.
         let starts: Vec<usize> = (0..at.len().max(1)).step_by(FUSE_BLOCK_ROWS).collect();
+        let width = per_grid.len() * FPFH_INPUT_DIM;
         let blocks = starts
             .into_par_iter()
             .map(|start| {
                 let rows = start..at.len().min(start + FUSE_BLOCK_ROWS);
-                let width = per_grid.len() * FPFH_INPUT_DIM;
                 let values: Vec<f32> = rows
                     .clone()
                     .flat_map(|r| {

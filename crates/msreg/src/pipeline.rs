@@ -605,6 +605,8 @@ where
     ) -> Result<Outcome> {
         let mut timings = StageTimings::default();
         let clock = Instant::now();
+        // `Pipeline::prepare` by hand: a closure over `self` would ask the matcher and the
+        // estimator to be Sync as well.
         let described_normals = self.extractor.reads_normals();
         let (src_p, tgt_p) = rayon::join(
             || prepare_for(src, config, described_normals),

@@ -449,7 +449,7 @@ mod tests {
     fn the_polish_is_the_least_squares_motion_of_the_same_inliers() {
         let problem = synthetic_matches(&SyntheticMatchesConfig::cube(500, 0.9, 1)).unwrap();
         let voted = teaser(0.05).run(&problem.matches).unwrap().estimate;
-        let config = TeaserConfig { polish: true, ..teaser(0.05).config().clone() };
+        let config = TeaserConfig { polish: true, ..config_of(0.05) };
         let polished = Teaser::new(config).unwrap().run(&problem.matches).unwrap().estimate;
         assert!(voted.valid && polished.valid);
         assert_eq!(polished.inliers, voted.inliers);
