@@ -335,3 +335,48 @@ fn three_shards_merged_equal_the_unsharded_run_pair_for_pair() {
     assert_eq!(partial.failed.len(), 1);
     std::fs::remove_dir_all(&root).unwrap();
 }
+
+#[test]
+fn verified_hypotheses_are_scored_against_the_ground_truth() {
+    let root = std::env::temp_dir().join(format!("msreg-e2e-verified-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let scene = root.join("rooms");
+    write_fixture(&scene);
+    let config_in = |dir: &str, verify: Option<usize>| {
+        let mut c =
+            EvalConfig::paper(Dataset::ThreeDMatch, &scene, EstimatorKind::Sc2, &root.join(dir));
+        c.normals_towards = msreg::NormalsTowards::Origin;
+        c.refine = true;
+        c.verify = verify;
+        c
+    };
+    let unverified = run(&config_in("plain", None)).unwrap();
+    let config = config_in("verified", Some(3));
+    let verified = run(&config).unwrap();
+    assert_eq!(verified.results.len(), 2, "{:?}", verified.failed);
+    for (plain, r) in unverified.results.iter().zip(&verified.results) {
+        assert!(plain.verified.is_empty(), "no verification, no candidates");
+        // The estimator's input inliers: some, and no more than its input.
+        assert!(r.n_correspondence_inliers > 0, "{r:?}");
+        assert!(r.n_correspondence_inliers <= r.n_correspondences);
+        assert!(!r.verified.is_empty() && r.verified.len() <= 3, "{}", r.verified.len());
+        let chosen: Vec<_> = r.verified.iter().filter(|c| c.chosen).collect();
+        assert!(!chosen.is_empty(), "the chosen hypothesis is among them");
+        // The chosen one is the pair's answer, so its errors are the pair's.
+        assert!((chosen[0].rre_deg - r.rre_deg).abs() < 1e-12);
+        assert!((chosen[0].rte_m - r.rte_m).abs() < 1e-12);
+        assert_eq!(chosen[0].success, r.success);
+        for c in &r.verified {
+            let within = c.rre_deg < config.thresholds.rotation_deg
+                && c.rte_m < config.thresholds.translation_m;
+            assert_eq!(c.success, within, "{c:?}");
+            assert!(c.matches_within_voxel <= c.matches_within_2_voxels);
+            assert!(c.matches_within_2_voxels <= r.n_correspondences);
+            assert!(c.fitness > 0.0 && c.fitness <= 1.0 && c.inlier_rmse_m >= 0.0, "{c:?}");
+        }
+        // Fitness picks among them: none refined to a higher fitness than the chosen.
+        let best = r.verified.iter().map(|c| c.fitness).fold(0.0, f64::max);
+        assert_eq!(chosen[0].fitness, best);
+    }
+    std::fs::remove_dir_all(&root).unwrap();
+}

@@ -25,6 +25,7 @@ pub use commands::model_info::ModelInfoArgs;
 pub use commands::pretrain::PretrainArgs;
 pub use commands::register::RegisterArgs;
 pub use commands::scale_correction::ScaleCorrectionArgs;
+pub use commands::simulate_rooms::SimulateRoomsArgs;
 pub use commands::simulate_scans::SimulateScansArgs;
 pub use commands::train::TrainArgs;
 pub use commands::udge::UdgeArgs;
@@ -59,6 +60,9 @@ pub enum Command {
     /// Write turntable range scans of a mesh by a simulated depth camera, with their exact
     /// poses, as `eval --dataset scans` reads them.
     SimulateScans(SimulateScansArgs),
+    /// Write pairs of distinct simulated depth scans of procedural furnished rooms, with
+    /// their exact poses, as `eval --dataset scans` reads them.
+    SimulateRooms(SimulateRoomsArgs),
     /// Write a model whose learned correction of its FPFH input is scaled toward the
     /// untrained input (0) or kept (1).
     ScaleCorrection(ScaleCorrectionArgs),
@@ -88,6 +92,7 @@ pub fn run(command: &Command) -> anyhow::Result<ExitCode> {
         Command::Udge(args) => commands::udge::run(args),
         Command::UdgePreview(args) => commands::udge_preview::run(args),
         Command::SimulateScans(args) => commands::simulate_scans::run(args),
+        Command::SimulateRooms(args) => commands::simulate_rooms::run(args),
         Command::ScaleCorrection(args) => commands::scale_correction::run(args),
     }
 }

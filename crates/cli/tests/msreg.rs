@@ -96,6 +96,7 @@ fn help_lists_every_user_command() {
         "pretrain",
         "udge",
         "simulate-scans",
+        "simulate-rooms",
         "scale-correction",
     ] {
         assert!(help.contains(command), "{command}: {help}");
@@ -224,6 +225,48 @@ fn simulated_turntable_scans_lie_on_the_mesh_under_their_poses() {
     }
     let o = msreg(&dir, &["simulate-scans", "cube.off", "--out", "none", "--views", "0"], &[]);
     assert_eq!(o.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn simulated_room_pairs_overlap_under_their_poses_and_differ_by_room_seed() {
+    let dir = scratch("simulate-rooms");
+    let rooms = |out: &str, room_seed: &str| {
+        let args = ["simulate-rooms", "--out", out, "--rooms", "2", "--room-seed", room_seed];
+        let o = msreg(&dir, &args, &[]);
+        assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    rooms("a", "7");
+    for room in ["room-000", "room-001"] {
+        let folder = dir.join("a").join(room);
+        let poses = msreg_io::read_named_poses(&folder.join("poses_world_from_scan.txt")).unwrap();
+        let names: Vec<&str> = poses.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ["view_000.ply", "view_001.ply"]);
+        assert_eq!(poses[0].1, nalgebra::Isometry3::identity(), "world = the source's frame");
+        let [src, tgt] = ["view_000.ply", "view_001.ply"]
+            .map(|n| msreg_io::read_cloud(&folder.join(n)).unwrap());
+        // Distinct scans (two samplings of the room), overlapping as --min-overlap (0.5)
+        // asks under the written poses: a wrong pose would leave almost nothing within 5 cm.
+        assert_ne!(src.positions(), tgt.positions());
+        let world_tgt: Vec<_> =
+            (0..tgt.len()).map(|i| (poses[1].1 * tgt.position_f64(i)).cast::<f32>()).collect();
+        let tree = msreg_geometry::neighbors::KdTree3::new(&world_tgt).unwrap();
+        let close = (0..src.len())
+            .filter(|&i| {
+                tree.nearest(&src.position_f64(i).cast::<f32>()).distance_sq <= 0.05f32.powi(2)
+            })
+            .count();
+        assert!(close as f64 > 0.5 * src.len() as f64, "{room}: {close} of {}", src.len());
+    }
+    rooms("b", "8");
+    let [a, b] = ["a", "b"]
+        .map(|o| msreg_io::read_cloud(&dir.join(o).join("room-000/view_000.ply")).unwrap());
+    assert_ne!(a.positions(), b.positions(), "another room seed, another room");
+    for bad in [&["--rooms", "0"][..], &["--min-overlap", "1"]] {
+        let mut args = vec!["simulate-rooms", "--out", "none"];
+        args.extend_from_slice(bad);
+        assert_eq!(msreg(&dir, &args, &[]).status.code(), Some(2), "{bad:?}");
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -108,6 +108,9 @@ pub struct Estimated {
     pub estimate_s: f64,
     /// Refinement, seconds (0 with verification: counted in `estimate_s`).
     pub refine_s: f64,
+    /// With verification, every hypothesis that counted as found and its refinement, in the
+    /// estimator's order (the chosen one among them); empty without.
+    pub candidates: Vec<(Estimate, Refinement)>,
 }
 
 impl Estimated {
@@ -116,6 +119,10 @@ impl Estimated {
         self.refinement.as_ref().map_or(self.estimate.t_tgt_from_src, |r| r.t_tgt_from_src)
     }
 }
+
+/// What verification chose: the estimate, whether it counts as found, its refinement, and
+/// every refined candidate ([`Estimated::candidates`]).
+type Verified = (Estimate, bool, Option<Refinement>, Vec<(Estimate, Refinement)>);
 
 /// Errors of a registration against the ground truth.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -522,21 +529,23 @@ where
             let refinement =
                 if valid { self.refine(src, tgt, &estimate.t_tgt_from_src)? } else { None };
             let refine_s = clock.elapsed().as_secs_f64();
-            return Ok(Estimated { estimate, valid, refinement, estimate_s, refine_s });
+            let candidates = Vec::new();
+            return Ok(Estimated { estimate, valid, refinement, estimate_s, refine_s, candidates });
         }
-        let (estimate, valid, refinement) = self.verified(matches, src, tgt, config)?;
+        let (estimate, valid, refinement, candidates) = self.verified(matches, src, tgt, config)?;
         let estimate_s = clock.elapsed().as_secs_f64();
-        Ok(Estimated { estimate, valid, refinement, estimate_s, refine_s: 0.0 })
+        Ok(Estimated { estimate, valid, refinement, estimate_s, refine_s: 0.0, candidates })
     }
 
-    /// Verification: see [`Pipeline::estimate_and_refine`].
+    /// Verification: see [`Pipeline::estimate_and_refine`]; the chosen estimate, whether it
+    /// counts as found, its refinement, and every refined candidate.
     fn verified(
         &self,
         matches: &MatchedPoints,
         src: &Prepared,
         tgt: &Prepared,
         config: &PipelineConfig,
-    ) -> Result<(Estimate, bool, Option<Refinement>)> {
+    ) -> Result<Verified> {
         let k = config.verify_hypotheses.unwrap_or(1);
         if self.refiner.is_none() {
             return Err(Error::Config(
@@ -553,24 +562,32 @@ where
             hypotheses
                 .push(self.estimator.estimate(matches).map_err(|e| Error::stage("estimate", e))?);
         }
-        let mut best: Option<(Estimate, Refinement)> = None;
+        let mut candidates = Vec::with_capacity(hypotheses.len());
         let mut fallback = None;
         for h in hypotheses {
             if !(h.valid && h.inliers.len() >= config.min_inliers) {
                 fallback.get_or_insert(h);
                 continue;
             }
-            let Some(r) = self.refine(src, tgt, &h.t_tgt_from_src)? else { continue };
-            if best.as_ref().is_none_or(|(_, b)| r.fitness > b.fitness) {
-                best = Some((h, r));
+            if let Some(r) = self.refine(src, tgt, &h.t_tgt_from_src)? {
+                candidates.push((h, r));
+            }
+        }
+        let mut best: Option<usize> = None;
+        for (i, (_, r)) in candidates.iter().enumerate() {
+            if best.is_none_or(|b| r.fitness > candidates[b].1.fitness) {
+                best = Some(i);
             }
         }
         // No hypothesis counts as found: the estimator's first (its best guess, for
         // reporting), invalid.
         Ok(match (best, fallback) {
-            (Some((estimate, refinement)), _) => (estimate, true, Some(refinement)),
-            (None, Some(estimate)) => (estimate, false, None),
-            (None, None) => (self.estimate(matches, config)?.0, false, None),
+            (Some(b), _) => {
+                let (estimate, refinement) = candidates[b].clone();
+                (estimate, true, Some(refinement), candidates)
+            }
+            (None, Some(estimate)) => (estimate, false, None, candidates),
+            (None, None) => (self.estimate(matches, config)?.0, false, None, candidates),
         })
     }
 

@@ -28,7 +28,9 @@ use crate::metrics::{
     registration_errors, scaled_registration_error,
 };
 use crate::perturb::{PerturbConfig, Perturbation, perturb_pair};
-use crate::report::{PairResult, Summary, SummaryConfig, render_markdown, summarize};
+use crate::report::{
+    PairResult, Summary, SummaryConfig, VerifiedCandidate, render_markdown, summarize,
+};
 use crate::splits::{Split, TrainingScans};
 use msreg_geometry::PointCloud;
 use msreg_geometry::transform::matrix_rows;
@@ -737,6 +739,8 @@ pub fn evaluate_pair(
     let t_est = found.t_tgt_from_src;
 
     let errors = registration_errors(&t_est, &pair.t_tgt_from_src, &config.thresholds);
+    let verified = verified_candidates(&found, &matches, p.base_voxel_m, pair, config);
+    let found = Found { verified, ..found };
     let sample = sre_sample(&src_pts, config.num_points, config.seed);
     let sre = scaled_registration_error(&sample, &t_est, &pair.t_tgt_from_src)?;
     let rr_error = match (&pair.information, pair.consecutive) {
@@ -766,6 +770,7 @@ pub fn evaluate_pair(
         fmr_inliers: stats.inliers,
         inlier_ratio: stats.inlier_ratio,
         n_correspondences: matches.len(),
+        n_correspondence_inliers: within_m(&matches, &pair.t_tgt_from_src, config.tau1_m),
         n_inliers: found.n_inliers,
         valid: found.valid,
         t_tgt_from_src: matrix_rows(&t_est),
@@ -777,6 +782,7 @@ pub fn evaluate_pair(
         times,
         cached_descriptors: src.cached && tgt.cached,
         seen_in_training: false,
+        verified: found.verified,
     })
 }
 
@@ -787,6 +793,50 @@ struct Found {
     n_inliers: usize,
     estimate_s: f64,
     refine_s: f64,
+    /// Verification's refined hypotheses, the chosen one marked.
+    candidates: Vec<(msreg_geometry::ports::Estimate, msreg_geometry::ports::Refinement)>,
+    verified: Vec<VerifiedCandidate>,
+}
+
+/// Correspondences of `matches` that `t_tgt_from_src` brings within `distance_m`.
+fn within_m(
+    matches: &msreg_geometry::MatchedPoints,
+    t_tgt_from_src: &Isometry3<f64>,
+    distance_m: f64,
+) -> usize {
+    let d2 = distance_m * distance_m;
+    let src = matches.src().iter();
+    src.zip(matches.tgt()).filter(|(s, t)| (t_tgt_from_src * *s - *t).norm_squared() <= d2).count()
+}
+
+/// `found`'s refined hypotheses against the pair's ground truth.
+fn verified_candidates(
+    found: &Found,
+    matches: &msreg_geometry::MatchedPoints,
+    voxel_m: f32,
+    pair: &EvalPair,
+    config: &EvalConfig,
+) -> Vec<VerifiedCandidate> {
+    let voxel_m = f64::from(voxel_m);
+    found
+        .candidates
+        .iter()
+        .map(|(h, r)| {
+            let errors =
+                registration_errors(&r.t_tgt_from_src, &pair.t_tgt_from_src, &config.thresholds);
+            VerifiedCandidate {
+                matches_within_voxel: within_m(matches, &r.t_tgt_from_src, voxel_m),
+                matches_within_2_voxels: within_m(matches, &r.t_tgt_from_src, 2.0 * voxel_m),
+                n_inliers: h.inliers.len(),
+                fitness: r.fitness,
+                inlier_rmse_m: r.inlier_rmse_m,
+                rre_deg: errors.rre_deg,
+                rte_m: errors.rte_m,
+                success: errors.success,
+                chosen: r.t_tgt_from_src == found.t_tgt_from_src,
+            }
+        })
+        .collect()
 }
 
 /// Estimation and refinement of one pair (verified when the configuration asks): an
@@ -807,6 +857,8 @@ fn estimate_and_refine(
             n_inliers: found.estimate.inliers.len(),
             estimate_s: found.estimate_s,
             refine_s: found.refine_s,
+            candidates: found.candidates,
+            verified: Vec::new(),
         }),
         // The estimator failing (too few matches, degenerate input) is a missed
         // registration; a refiner that fails or a configuration that cannot run is not.
@@ -818,6 +870,8 @@ fn estimate_and_refine(
                 n_inliers: 0,
                 estimate_s: clock.elapsed().as_secs_f64(),
                 refine_s: 0.0,
+                candidates: Vec::new(),
+                verified: Vec::new(),
             })
         }
         Err(e) => Err(e.into()),

@@ -175,6 +175,7 @@ mod tests {
             fmr_inliers: 1,
             inlier_ratio: 1.0,
             n_correspondences: 1,
+            n_correspondence_inliers: 0,
             n_inliers: 1,
             valid: true,
             t_tgt_from_src: [
@@ -191,6 +192,7 @@ mod tests {
             times: StageTimes::default(),
             cached_descriptors: false,
             seen_in_training: false,
+            verified: Vec::new(),
         }
     }
 

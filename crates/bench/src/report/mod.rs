@@ -37,6 +37,10 @@ pub struct PairResult {
     pub inlier_ratio: f64,
     /// Putative correspondences given to the estimator.
     pub n_correspondences: usize,
+    /// Of those, the ones within τ1 under the ground truth: the inliers an estimator could
+    /// find. Absent in results written before it was recorded.
+    #[serde(default)]
+    pub n_correspondence_inliers: usize,
     /// Inliers the estimator kept.
     pub n_inliers: usize,
     /// Whether the estimator stood behind its transform.
@@ -62,4 +66,32 @@ pub struct PairResult {
     /// a transductive figure, not a held-out one. Absent in results written before the check.
     #[serde(default)]
     pub seen_in_training: bool,
+    /// With `--verify`, each hypothesis that was refined, in the estimator's order, against
+    /// the ground truth: what a verifier's choice can be studied by. Absent without.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub verified: Vec<VerifiedCandidate>,
+}
+
+/// One refined hypothesis of a verified registration, against the ground truth.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct VerifiedCandidate {
+    /// Inliers the estimator found for it.
+    pub n_inliers: usize,
+    /// Its refinement's fitness (fraction of source points with a target point within the
+    /// refiner's correspondence distance).
+    pub fitness: f64,
+    /// Its refinement's RMS distance of those pairs, metres.
+    pub inlier_rmse_m: f64,
+    /// Relative rotation error of the refined transform, degrees.
+    pub rre_deg: f64,
+    /// Relative translation error of the refined transform, metres.
+    pub rte_m: f64,
+    /// Whether the refined transform meets the dataset's thresholds.
+    pub success: bool,
+    /// Putative correspondences within one base voxel under the refined transform.
+    pub matches_within_voxel: usize,
+    /// Putative correspondences within two base voxels under the refined transform.
+    pub matches_within_2_voxels: usize,
+    /// Whether the verifier chose it.
+    pub chosen: bool,
 }

@@ -8,6 +8,7 @@ pub(crate) mod model_info;
 pub(crate) mod pretrain;
 pub(crate) mod register;
 pub(crate) mod scale_correction;
+pub(crate) mod simulate_rooms;
 pub(crate) mod simulate_scans;
 pub(crate) mod train;
 pub(crate) mod udge;

@@ -11,10 +11,11 @@
 
 use std::sync::Arc;
 
+use msreg_geometry::Correspondence;
 use msreg_geometry::ports::{PairSource, TrainingPair};
 use msreg_geometry::raycast::MeshBvh;
 use msreg_geometry::synthetic::{
-    DepthCamera, IndoorScene, LaserScanner, ObjectScene, Scene, look_at, random_rotation,
+    DepthCamera, IndoorScene, LaserScanner, ObjectScene, ScanPair, Scene, look_at, random_rotation,
 };
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng as _;
@@ -246,6 +247,50 @@ impl SimulatedScans {
     /// [`Error::IndexOutOfRange`]; [`Error::InsufficientOverlap`] when no drawn pair of views
     /// overlaps more than the configuration's minimum; scan and transform errors.
     pub fn sample(&self, index: usize, seed: u64) -> Result<TrainingPair> {
+        self.draw(index, seed, self.pre_grid.as_ref(), |src, tgt, positives, t, rng| {
+            let (pair, _, _) = augment_posed_pair(
+                src,
+                tgt,
+                positives,
+                t,
+                &self.augment,
+                self.config.max_pairs,
+                rng,
+            )?;
+            Ok(pair)
+        })
+    }
+
+    /// Pair `index` under `seed` as the sensors took it: the same scene, viewpoints and
+    /// sensor noise as [`SimulatedScans::sample`] draws, each scan in its sensor frame with
+    /// neither the pre-grid nor the augmentation, and the exact `t_tgt_from_src` — a posed
+    /// pair of distinct scans for evaluation (`simulate-scans --rooms`). The overlap rule is
+    /// the configuration's, measured on the raw scans.
+    ///
+    /// # Errors
+    /// As [`SimulatedScans::sample`].
+    pub fn scans(&self, index: usize, seed: u64) -> Result<ScanPair> {
+        self.draw(index, seed, None, |src, tgt, _, t, _| {
+            Ok(ScanPair { src: src.into_parts().0, tgt: tgt.into_parts().0, t_tgt_from_src: *t })
+        })
+    }
+
+    /// The scene of pair `index` (an object alone or a furnished room, by the pair's draw)
+    /// scanned from views drawn until they overlap enough (see [`SimulatedScans::scan_pair`]),
+    /// handed to `finish`.
+    fn draw<R>(
+        &self,
+        index: usize,
+        seed: u64,
+        grid: Option<&GridSampling>,
+        finish: impl FnOnce(
+            TrackedCloud,
+            TrackedCloud,
+            &[Correspondence],
+            &Isometry3<f64>,
+            &mut ChaCha8Rng,
+        ) -> Result<R>,
+    ) -> Result<R> {
         check_index(index, self.options.scenes)?;
         let room_seed = self.options.scene_seed.wrapping_add(index as u64);
         let mut rng = pair_rng(seed, index);
@@ -255,13 +300,9 @@ impl SimulatedScans {
             self.options.object_fraction > 0.0 && rng.random_bool(self.options.object_fraction);
         if by_object {
             let (object, diagonal_m) = self.object_scene(room_seed ^ OBJECT_SALT)?;
-            return self.scan_pair(
-                &object,
-                &format!("simulated object {index}"),
-                false,
-                rng,
-                |r| self.object_views(diagonal_m, r),
-            );
+            let name = format!("simulated object {index}");
+            let views = |r: &mut ChaCha8Rng| self.object_views(diagonal_m, r);
+            return self.scan_pair(&object, &name, false, grid, rng, views, finish);
         }
         let mut scene = IndoorScene::random(room_seed);
         if !self.options.meshes.is_empty() {
@@ -274,20 +315,31 @@ impl SimulatedScans {
             let (a, b) = self.views(&scene, r);
             if by_laser { (level(&a), level(&b)) } else { (a, b) }
         };
-        self.scan_pair(&scene, &format!("simulated room {index}"), by_laser, rng, views)
+        let name = format!("simulated room {index}");
+        self.scan_pair(&scene, &name, by_laser, grid, rng, views, finish)
     }
 
-    /// Two scans of `scene` from the views `draw_views` makes, drawn again (up to the
-    /// attempts allowed) until they overlap more than the configuration's minimum; the pair
-    /// after the pre-grid and the augmentation, with its positives.
-    fn scan_pair(
+    /// Two scans of `scene` from the views `draw_views` makes, each through `grid` when
+    /// given, drawn again (up to the attempts allowed) until they overlap more than the
+    /// configuration's minimum; then `finish` of the scans, their positives, the exact
+    /// `t_tgt_from_src` and the pair's RNG.
+    #[allow(clippy::too_many_arguments, reason = "private: the one loop behind both draws")]
+    fn scan_pair<R>(
         &self,
         scene: &impl Scene,
         name: &str,
         by_laser: bool,
+        grid: Option<&GridSampling>,
         mut rng: ChaCha8Rng,
         mut draw_views: impl FnMut(&mut ChaCha8Rng) -> (Isometry3<f64>, Isometry3<f64>),
-    ) -> Result<TrainingPair> {
+        finish: impl FnOnce(
+            TrackedCloud,
+            TrackedCloud,
+            &[Correspondence],
+            &Isometry3<f64>,
+            &mut ChaCha8Rng,
+        ) -> Result<R>,
+    ) -> Result<R> {
         let mut best_overlap = 0.0f64;
         for _ in 0..self.options.max_attempts {
             let (t_world_from_a, t_world_from_b) = draw_views(&mut rng);
@@ -299,7 +351,7 @@ impl SimulatedScans {
                     self.options.camera.scan(scene, t, noise_seed ^ salt)?
                 };
                 let cloud = TrackedCloud::new(cloud)?;
-                let gridded = match &self.pre_grid {
+                let gridded = match grid {
                     Some(g) => g.apply(cloud, &mut rng_for_grid())?,
                     None => cloud,
                 };
@@ -322,16 +374,7 @@ impl SimulatedScans {
             if overlap <= self.config.min_overlap_ratio {
                 continue;
             }
-            let (pair, _, _) = augment_posed_pair(
-                src,
-                tgt,
-                &positives,
-                &t_tgt_from_src,
-                &self.augment,
-                self.config.max_pairs,
-                &mut rng,
-            )?;
-            return Ok(pair);
+            return finish(src, tgt, &positives, &t_tgt_from_src, &mut rng);
         }
         Err(Error::InsufficientOverlap {
             pair: name.to_string(),
@@ -511,6 +554,33 @@ mod tests {
         let a = SimulatedScans::new(rigid_config(), options).unwrap().pair(0, 4).unwrap();
         let b = SimulatedScans::new(rigid_config(), other_laser).unwrap().pair(0, 4).unwrap();
         assert_eq!(a, b);
+    }
+
+    #[test]
+    fn raw_scans_overlap_under_their_exact_pose_and_are_seeded() {
+        let source = SimulatedScans::new(rigid_config(), small_camera(2)).unwrap();
+        let pair = source.scans(1, 4).unwrap();
+        assert!(pair.src.len() <= 160 * 120, "one point per pixel at most");
+        // Raw: the pre-grid (2 cm) would leave far fewer points than the 160 × 120 image.
+        assert!(pair.src.len() > 160 * 120 / 2, "{} points", pair.src.len());
+        let max_m = source.config.max_dist_overlap_m;
+        let found = aligned_positives(&pair.src, &pair.tgt, &pair.t_tgt_from_src, max_m).unwrap();
+        let overlap = found.len() as f64 / pair.src.len() as f64;
+        assert!(overlap > source.config.min_overlap_ratio, "overlap {overlap}");
+        // A pose tilted by 17° about the sensor leaves the scans apart (a slide would not:
+        // the floor and walls slide onto themselves): the returned pose is the one they obey.
+        let off = pair.t_tgt_from_src * Isometry3::rotation(Vector3::x() * 0.3);
+        let apart = aligned_positives(&pair.src, &pair.tgt, &off, max_m).unwrap();
+        assert!(
+            (apart.len() as f64) < 0.5 * found.len() as f64,
+            "{} of {}",
+            apart.len(),
+            found.len()
+        );
+        let again = source.scans(1, 4).unwrap();
+        assert_eq!(again.src.positions(), pair.src.positions());
+        assert_eq!(again.t_tgt_from_src, pair.t_tgt_from_src);
+        assert_ne!(source.scans(1, 5).unwrap().t_tgt_from_src, pair.t_tgt_from_src);
     }
 
     #[test]

@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Issue #22's low-overlap validation protocol, what low-overlap recipes are chosen by (never a
+# held-out figure): pairs of distinct simulated depth scans of 16 procedural rooms furnished
+# with the split's validation meshes (the dragons; `simulate-rooms`, room seeds 1 000 000 up,
+# clear of every training run's), each source under a seeded SO(3) rotation, cropped to
+# 30-10 % overlap as bench/eval/overlap.sh crops the held-out pairs, FPFH with each estimator
+# (+ ICP), seeds 0, 1 and 2 (docs/RESULTS.md, "Low overlap"). One room's full overlap is
+# below 30 %: that level has 15 problems per seed, and eval exits 1 for the failed pair.
+# usage: bench/eval/overlap-validation.sh BIN OUT [ESTIMATOR...]   (default: ransac sc2 mac)
+#   EXTRA="--knn 1" bench/eval/overlap-validation.sh ...: extra eval flags
+#   SEEDS="0 1 2 3 4" bench/eval/overlap-validation.sh ...: other seeds (default 0 1 2)
+set -eu
+X=$1; O=$2; shift 2
+E=${*:-ransac sc2 mac}
+D=../shared/data
+R=target/val-rooms
+[ -f "$R/room-015/poses_world_from_scan.txt" ] || "$X" simulate-rooms --out "$R" --rooms 16 \
+  --min-overlap 0.6 --meshes $D/meshes/misc/dragon_vrip_res3.ply.gz $D/meshes/misc/dragon_vrip_res4.ply.gz
+for s in ${SEEDS:-0 1 2}; do
+  for e in $E; do
+    # shellcheck disable=SC2086
+    "$X" eval --dataset scans --root "$R" --voxel 0.025 --max-rre-deg 15 --max-rte-m 0.3 \
+      --descriptor fpfh --estimator "$e" --refine --perturb so3 --sweep overlap --seed "$s" \
+      --quiet --out "$O/seed$s" ${EXTRA:-} > /dev/null || [ $? -eq 1 ]  # 1: a pair failed
+  done
+done
+# Registered per method and level, summed over the seeds.
+python3 - "$O" <<'PY'
+import collections, glob, json, sys
+levels = ["none", "overlap_0_3", "overlap_0_2", "overlap_0_15", "overlap_0_1"]
+ok, n = collections.defaultdict(collections.Counter), collections.defaultdict(collections.Counter)
+for f in glob.glob(f"{sys.argv[1]}/seed*/sweeps/*/*/*.jsonl"):
+    method, level = f.split("/")[-2], f.split("/")[-1][:-6]
+    for line in open(f):
+        r = json.loads(line)["result"]
+        ok[method][level] += r["success"]
+        n[method][level] += 1
+print("| method | " + " | ".join(levels) + " | 10-20 % |")
+for m in sorted(ok):
+    cells = [f"{ok[m][l]} / {n[m][l]}" for l in levels]
+    print(f"| {m} | " + " | ".join(cells) + f" | {sum(ok[m][l] for l in levels[2:])} |")
+PY
