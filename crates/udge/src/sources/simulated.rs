@@ -247,50 +247,37 @@ impl SimulatedScans {
     /// [`Error::IndexOutOfRange`]; [`Error::InsufficientOverlap`] when no drawn pair of views
     /// overlaps more than the configuration's minimum; scan and transform errors.
     pub fn sample(&self, index: usize, seed: u64) -> Result<TrainingPair> {
-        self.draw(index, seed, self.pre_grid.as_ref(), |src, tgt, positives, t, rng| {
-            let (pair, _, _) = augment_posed_pair(
-                src,
-                tgt,
-                positives,
-                t,
-                &self.augment,
-                self.config.max_pairs,
-                rng,
-            )?;
-            Ok(pair)
-        })
+        let Drawn { src, tgt, positives, t_tgt_from_src, mut rng } =
+            self.draw(index, seed, self.pre_grid.as_ref())?;
+        let (augment, max_pairs) = (&self.augment, self.config.max_pairs);
+        let (pair, _, _) = augment_posed_pair(
+            src,
+            tgt,
+            &positives,
+            &t_tgt_from_src,
+            augment,
+            max_pairs,
+            &mut rng,
+        )?;
+        Ok(pair)
     }
 
     /// Pair `index` under `seed` as the sensors took it: the same scene, viewpoints and
     /// sensor noise as [`SimulatedScans::sample`] draws, each scan in its sensor frame with
     /// neither the pre-grid nor the augmentation, and the exact `t_tgt_from_src` — a posed
-    /// pair of distinct scans for evaluation (`simulate-scans --rooms`). The overlap rule is
+    /// pair of distinct scans for evaluation (`simulate-rooms`). The overlap rule is
     /// the configuration's, measured on the raw scans.
     ///
     /// # Errors
     /// As [`SimulatedScans::sample`].
     pub fn scans(&self, index: usize, seed: u64) -> Result<ScanPair> {
-        self.draw(index, seed, None, |src, tgt, _, t, _| {
-            Ok(ScanPair { src: src.into_parts().0, tgt: tgt.into_parts().0, t_tgt_from_src: *t })
-        })
+        let Drawn { src, tgt, t_tgt_from_src, .. } = self.draw(index, seed, None)?;
+        Ok(ScanPair { src: src.into_parts().0, tgt: tgt.into_parts().0, t_tgt_from_src })
     }
 
     /// The scene of pair `index` (an object alone or a furnished room, by the pair's draw)
-    /// scanned from views drawn until they overlap enough (see [`SimulatedScans::scan_pair`]),
-    /// handed to `finish`.
-    fn draw<R>(
-        &self,
-        index: usize,
-        seed: u64,
-        grid: Option<&GridSampling>,
-        finish: impl FnOnce(
-            TrackedCloud,
-            TrackedCloud,
-            &[Correspondence],
-            &Isometry3<f64>,
-            &mut ChaCha8Rng,
-        ) -> Result<R>,
-    ) -> Result<R> {
+    /// scanned from views drawn until they overlap enough (see [`SimulatedScans::scan_pair`]).
+    fn draw(&self, index: usize, seed: u64, grid: Option<&GridSampling>) -> Result<Drawn> {
         check_index(index, self.options.scenes)?;
         let room_seed = self.options.scene_seed.wrapping_add(index as u64);
         let mut rng = pair_rng(seed, index);
@@ -302,7 +289,7 @@ impl SimulatedScans {
             let (object, diagonal_m) = self.object_scene(room_seed ^ OBJECT_SALT)?;
             let name = format!("simulated object {index}");
             let views = |r: &mut ChaCha8Rng| self.object_views(diagonal_m, r);
-            return self.scan_pair(&object, &name, false, grid, rng, views, finish);
+            return self.scan_pair(&object, &name, false, grid, rng, views);
         }
         let mut scene = IndoorScene::random(room_seed);
         if !self.options.meshes.is_empty() {
@@ -316,15 +303,13 @@ impl SimulatedScans {
             if by_laser { (level(&a), level(&b)) } else { (a, b) }
         };
         let name = format!("simulated room {index}");
-        self.scan_pair(&scene, &name, by_laser, grid, rng, views, finish)
+        self.scan_pair(&scene, &name, by_laser, grid, rng, views)
     }
 
     /// Two scans of `scene` from the views `draw_views` makes, each through `grid` when
     /// given, drawn again (up to the attempts allowed) until they overlap more than the
-    /// configuration's minimum; then `finish` of the scans, their positives, the exact
-    /// `t_tgt_from_src` and the pair's RNG.
-    #[allow(clippy::too_many_arguments, reason = "private: the one loop behind both draws")]
-    fn scan_pair<R>(
+    /// configuration's minimum.
+    fn scan_pair(
         &self,
         scene: &impl Scene,
         name: &str,
@@ -332,14 +317,7 @@ impl SimulatedScans {
         grid: Option<&GridSampling>,
         mut rng: ChaCha8Rng,
         mut draw_views: impl FnMut(&mut ChaCha8Rng) -> (Isometry3<f64>, Isometry3<f64>),
-        finish: impl FnOnce(
-            TrackedCloud,
-            TrackedCloud,
-            &[Correspondence],
-            &Isometry3<f64>,
-            &mut ChaCha8Rng,
-        ) -> Result<R>,
-    ) -> Result<R> {
+    ) -> Result<Drawn> {
         let mut best_overlap = 0.0f64;
         for _ in 0..self.options.max_attempts {
             let (t_world_from_a, t_world_from_b) = draw_views(&mut rng);
@@ -374,7 +352,7 @@ impl SimulatedScans {
             if overlap <= self.config.min_overlap_ratio {
                 continue;
             }
-            return finish(src, tgt, &positives, &t_tgt_from_src, &mut rng);
+            return Ok(Drawn { src, tgt, positives, t_tgt_from_src, rng });
         }
         Err(Error::InsufficientOverlap {
             pair: name.to_string(),
@@ -382,6 +360,17 @@ impl SimulatedScans {
             min: self.config.min_overlap_ratio,
         })
     }
+}
+
+/// Two scans that overlap enough, as [`SimulatedScans::scan_pair`] drew them.
+struct Drawn {
+    src: TrackedCloud,
+    tgt: TrackedCloud,
+    /// Source points' nearest target points under the pose, within the positive distance.
+    positives: Vec<Correspondence>,
+    t_tgt_from_src: Isometry3<f64>,
+    /// The pair's RNG after the draw, for the augmentation that follows.
+    rng: ChaCha8Rng,
 }
 
 /// The laser's pose at a camera's viewpoint: level (spin axis vertical), x along the
