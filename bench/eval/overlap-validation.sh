@@ -14,8 +14,15 @@ X=$1; O=$2; shift 2
 E=${*:-ransac sc2 mac}
 D=../shared/data
 R=target/val-rooms
-[ -f "$R/room-015/poses_world_from_scan.txt" ] || "$X" simulate-rooms --out "$R" --rooms 16 \
-  --min-overlap 0.6 --meshes $D/meshes/misc/dragon_vrip_res3.ply.gz $D/meshes/misc/dragon_vrip_res4.ply.gz
+G="simulate-rooms --out $R --rooms 16 --min-overlap 0.6 --meshes \
+$D/meshes/misc/dragon_vrip_res3.ply.gz $D/meshes/misc/dragon_vrip_res4.ply.gz"
+# The rooms are made once; a folder made by other arguments is made again.
+if [ "$(cat "$R/generated-by.txt" 2>/dev/null)" != "$G" ]; then
+  rm -rf "$R"
+  # shellcheck disable=SC2086
+  "$X" $G > /dev/null
+  echo "$G" > "$R/generated-by.txt"
+fi
 for s in ${SEEDS:-0 1 2}; do
   for e in $E; do
     # shellcheck disable=SC2086
@@ -31,8 +38,16 @@ levels = ["none", "overlap_0_3", "overlap_0_2", "overlap_0_15", "overlap_0_1"]
 ok, n = collections.defaultdict(collections.Counter), collections.defaultdict(collections.Counter)
 for f in glob.glob(f"{sys.argv[1]}/seed*/sweeps/*/*/*.jsonl"):
     method, level = f.split("/")[-2], f.split("/")[-1][:-6]
-    for line in open(f):
-        r = json.loads(line)["result"]
+    lines = []
+    for text in open(f):
+        try:
+            lines.append(json.loads(text))
+        except json.JSONDecodeError:  # a line cut by an interrupted run
+            pass
+    # As eval resumes: the file's latest run only, each pair once.
+    latest = {(l["result"]["scene"], l["result"]["pair_id"]): l["result"]
+              for l in lines if lines and l["run"] == lines[-1]["run"]}
+    for r in latest.values():
         ok[method][level] += r["success"]
         n[method][level] += 1
 print("| method | " + " | ".join(levels) + " | 10-20 % |")

@@ -357,11 +357,11 @@ fn verified_hypotheses_are_scored_against_the_ground_truth() {
     for (plain, r) in unverified.results.iter().zip(&verified.results) {
         assert!(plain.verified.is_empty(), "no verification, no candidates");
         // The estimator's input inliers: some, and no more than its input.
-        assert!(r.n_correspondence_inliers > 0, "{r:?}");
-        assert!(r.n_correspondence_inliers <= r.n_correspondences);
+        let input_inliers = r.n_correspondence_inliers.unwrap();
+        assert!(input_inliers > 0 && input_inliers <= r.n_correspondences, "{r:?}");
         assert!(!r.verified.is_empty() && r.verified.len() <= 3, "{}", r.verified.len());
         let chosen: Vec<_> = r.verified.iter().filter(|c| c.chosen).collect();
-        assert!(!chosen.is_empty(), "the chosen hypothesis is among them");
+        assert_eq!(chosen.len(), 1, "exactly one chosen: {:?}", r.verified);
         // The chosen one is the pair's answer, so its errors are the pair's.
         assert!((chosen[0].rre_deg - r.rre_deg).abs() < 1e-12);
         assert!((chosen[0].rte_m - r.rte_m).abs() < 1e-12);
@@ -370,8 +370,10 @@ fn verified_hypotheses_are_scored_against_the_ground_truth() {
             let within = c.rre_deg < config.thresholds.rotation_deg
                 && c.rte_m < config.thresholds.translation_m;
             assert_eq!(c.success, within, "{c:?}");
-            assert!(c.matches_within_voxel <= c.matches_within_2_voxels);
-            assert!(c.matches_within_2_voxels <= r.n_correspondences);
+            // A candidate that registers holds input inliers within two voxels after ICP.
+            if c.success {
+                assert!(c.matches_within_2_voxels > 0, "{c:?}");
+            }
             assert!(c.fitness > 0.0 && c.fitness <= 1.0 && c.inlier_rmse_m >= 0.0, "{c:?}");
         }
         // Fitness picks among them: none refined to a higher fitness than the chosen.

@@ -246,7 +246,8 @@ fn simulated_room_pairs_overlap_under_their_poses_and_differ_by_room_seed() {
         let [src, tgt] = ["view_000.ply", "view_001.ply"]
             .map(|n| msreg_io::read_cloud(&folder.join(n)).unwrap());
         // Distinct scans (two samplings of the room), overlapping as --min-overlap (0.5)
-        // asks under the written poses: a wrong pose would leave almost nothing within 5 cm.
+        // asks under the written poses, measured from the first view: a wrong pose would
+        // leave almost nothing within 5 cm.
         assert_ne!(src.positions(), tgt.positions());
         let world_tgt: Vec<_> =
             (0..tgt.len()).map(|i| (poses[1].1 * tgt.position_f64(i)).cast::<f32>()).collect();

@@ -109,8 +109,10 @@ pub struct Estimated {
     /// Refinement, seconds (0 with verification: counted in `estimate_s`).
     pub refine_s: f64,
     /// With verification, every hypothesis that counted as found and its refinement, in the
-    /// estimator's order (the chosen one among them); empty without.
+    /// estimator's order; empty without verification or when none counted as found.
     pub candidates: Vec<(Estimate, Refinement)>,
+    /// The position of the chosen hypothesis in `candidates` (`None` when it is empty).
+    pub chosen_candidate: Option<usize>,
 }
 
 impl Estimated {
@@ -120,9 +122,14 @@ impl Estimated {
     }
 }
 
-/// What verification chose: the estimate, whether it counts as found, its refinement, and
-/// every refined candidate ([`Estimated::candidates`]).
-type Verified = (Estimate, bool, Option<Refinement>, Vec<(Estimate, Refinement)>);
+/// What verification chose, as [`Estimated`] reports it.
+struct Verified {
+    estimate: Estimate,
+    valid: bool,
+    refinement: Option<Refinement>,
+    candidates: Vec<(Estimate, Refinement)>,
+    chosen: Option<usize>,
+}
 
 /// Errors of a registration against the ground truth.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -529,16 +536,32 @@ where
             let refinement =
                 if valid { self.refine(src, tgt, &estimate.t_tgt_from_src)? } else { None };
             let refine_s = clock.elapsed().as_secs_f64();
-            let candidates = Vec::new();
-            return Ok(Estimated { estimate, valid, refinement, estimate_s, refine_s, candidates });
+            let (candidates, chosen_candidate) = (Vec::new(), None);
+            return Ok(Estimated {
+                estimate,
+                valid,
+                refinement,
+                estimate_s,
+                refine_s,
+                candidates,
+                chosen_candidate,
+            });
         }
-        let (estimate, valid, refinement, candidates) = self.verified(matches, src, tgt, config)?;
+        let Verified { estimate, valid, refinement, candidates, chosen } =
+            self.verified(matches, src, tgt, config)?;
         let estimate_s = clock.elapsed().as_secs_f64();
-        Ok(Estimated { estimate, valid, refinement, estimate_s, refine_s: 0.0, candidates })
+        Ok(Estimated {
+            estimate,
+            valid,
+            refinement,
+            estimate_s,
+            refine_s: 0.0,
+            candidates,
+            chosen_candidate: chosen,
+        })
     }
 
-    /// Verification: see [`Pipeline::estimate_and_refine`]; the chosen estimate, whether it
-    /// counts as found, its refinement, and every refined candidate.
+    /// Verification: see [`Pipeline::estimate_and_refine`].
     fn verified(
         &self,
         matches: &MatchedPoints,
@@ -581,14 +604,16 @@ where
         }
         // No hypothesis counts as found: the estimator's first (its best guess, for
         // reporting), invalid.
-        Ok(match (best, fallback) {
+        let (estimate, refinement) = match (best, fallback) {
             (Some(b), _) => {
                 let (estimate, refinement) = candidates[b].clone();
-                (estimate, true, Some(refinement), candidates)
+                (estimate, Some(refinement))
             }
-            (None, Some(estimate)) => (estimate, false, None, candidates),
-            (None, None) => (self.estimate(matches, config)?.0, false, None, candidates),
-        })
+            (None, Some(estimate)) => (estimate, None),
+            (None, None) => (self.estimate(matches, config)?.0, None),
+        };
+        let valid = refinement.is_some();
+        Ok(Verified { estimate, valid, refinement, candidates, chosen: best })
     }
 
     /// Stage 5: refines `t_tgt_from_src` on the base-grid clouds, when the pipeline has a

@@ -770,7 +770,7 @@ pub fn evaluate_pair(
         fmr_inliers: stats.inliers,
         inlier_ratio: stats.inlier_ratio,
         n_correspondences: matches.len(),
-        n_correspondence_inliers: within_m(&matches, &pair.t_tgt_from_src, config.tau1_m),
+        n_correspondence_inliers: Some(within_m(&matches, &pair.t_tgt_from_src, config.tau1_m)),
         n_inliers: found.n_inliers,
         valid: found.valid,
         t_tgt_from_src: matrix_rows(&t_est),
@@ -793,12 +793,16 @@ struct Found {
     n_inliers: usize,
     estimate_s: f64,
     refine_s: f64,
-    /// Verification's refined hypotheses, the chosen one marked.
+    /// Verification's refined hypotheses, in the estimator's order.
     candidates: Vec<(msreg_geometry::ports::Estimate, msreg_geometry::ports::Refinement)>,
+    /// The chosen one's position in `candidates`.
+    chosen_candidate: Option<usize>,
+    /// `candidates` against the ground truth ([`PairResult::verified`]).
     verified: Vec<VerifiedCandidate>,
 }
 
-/// Correspondences of `matches` that `t_tgt_from_src` brings within `distance_m`.
+/// Correspondences of `matches` that `t_tgt_from_src` brings closer than `distance_m` (strictly,
+/// as FMR's τ1 test).
 fn within_m(
     matches: &msreg_geometry::MatchedPoints,
     t_tgt_from_src: &Isometry3<f64>,
@@ -806,7 +810,7 @@ fn within_m(
 ) -> usize {
     let d2 = distance_m * distance_m;
     let src = matches.src().iter();
-    src.zip(matches.tgt()).filter(|(s, t)| (t_tgt_from_src * *s - *t).norm_squared() <= d2).count()
+    src.zip(matches.tgt()).filter(|(s, t)| (t_tgt_from_src * *s - *t).norm_squared() < d2).count()
 }
 
 /// `found`'s refined hypotheses against the pair's ground truth.
@@ -821,7 +825,8 @@ fn verified_candidates(
     found
         .candidates
         .iter()
-        .map(|(h, r)| {
+        .enumerate()
+        .map(|(i, (h, r))| {
             let errors =
                 registration_errors(&r.t_tgt_from_src, &pair.t_tgt_from_src, &config.thresholds);
             VerifiedCandidate {
@@ -833,7 +838,7 @@ fn verified_candidates(
                 rre_deg: errors.rre_deg,
                 rte_m: errors.rte_m,
                 success: errors.success,
-                chosen: r.t_tgt_from_src == found.t_tgt_from_src,
+                chosen: found.chosen_candidate == Some(i),
             }
         })
         .collect()
@@ -858,6 +863,7 @@ fn estimate_and_refine(
             estimate_s: found.estimate_s,
             refine_s: found.refine_s,
             candidates: found.candidates,
+            chosen_candidate: found.chosen_candidate,
             verified: Vec::new(),
         }),
         // The estimator failing (too few matches, degenerate input) is a missed
@@ -871,6 +877,7 @@ fn estimate_and_refine(
                 estimate_s: clock.elapsed().as_secs_f64(),
                 refine_s: 0.0,
                 candidates: Vec::new(),
+                chosen_candidate: None,
                 verified: Vec::new(),
             })
         }

@@ -175,7 +175,7 @@ mod tests {
             fmr_inliers: 1,
             inlier_ratio: 1.0,
             n_correspondences: 1,
-            n_correspondence_inliers: 0,
+            n_correspondence_inliers: None,
             n_inliers: 1,
             valid: true,
             t_tgt_from_src: [

@@ -37,10 +37,10 @@ pub struct PairResult {
     pub inlier_ratio: f64,
     /// Putative correspondences given to the estimator.
     pub n_correspondences: usize,
-    /// Of those, the ones within τ1 under the ground truth: the inliers an estimator could
-    /// find. Absent in results written before it was recorded.
+    /// Of those, the ones closer than τ1 under the ground truth: the inliers an estimator
+    /// could find. `None` in results written before it was recorded.
     #[serde(default)]
-    pub n_correspondence_inliers: usize,
+    pub n_correspondence_inliers: Option<usize>,
     /// Inliers the estimator kept.
     pub n_inliers: usize,
     /// Whether the estimator stood behind its transform.
@@ -67,7 +67,8 @@ pub struct PairResult {
     #[serde(default)]
     pub seen_in_training: bool,
     /// With `--verify`, each hypothesis that was refined, in the estimator's order, against
-    /// the ground truth: what a verifier's choice can be studied by. Absent without.
+    /// the ground truth: what a verifier's choice can be studied by. Empty (absent from the
+    /// JSON line) without `--verify`, or when no hypothesis counted as found.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub verified: Vec<VerifiedCandidate>,
 }
@@ -88,9 +89,9 @@ pub struct VerifiedCandidate {
     pub rte_m: f64,
     /// Whether the refined transform meets the dataset's thresholds.
     pub success: bool,
-    /// Putative correspondences within one base voxel under the refined transform.
+    /// Putative correspondences closer than one base voxel under the refined transform.
     pub matches_within_voxel: usize,
-    /// Putative correspondences within two base voxels under the refined transform.
+    /// Putative correspondences closer than two base voxels under the refined transform.
     pub matches_within_2_voxels: usize,
     /// Whether the verifier chose it.
     pub chosen: bool,

@@ -193,7 +193,7 @@ mod tests {
             fmr_inliers: (ratio * 100.0) as usize,
             inlier_ratio: ratio,
             n_correspondences: 100,
-            n_correspondence_inliers: 0,
+            n_correspondence_inliers: None,
             n_inliers: 10,
             valid: true,
             t_tgt_from_src: [[0.0; 4]; 4],

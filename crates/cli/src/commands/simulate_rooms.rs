@@ -1,8 +1,9 @@
 //! `msreg simulate-rooms --out DIR`: pairs of distinct depth scans of procedural furnished
 //! rooms by the simulated camera (the rooms and viewpoints of `train --simulated-rooms`, from
 //! room seeds of one's own), written as `eval --dataset scans` reads them: one folder per
-//! room with `view_000.ply` (source), `view_001.ply` (target), each in its sensor frame, and
-//! `poses_world_from_scan.txt` (world = the first view's frame). Two sensors' samplings, range
+//! room with `view_000.ply` and `view_001.ply`, each in its sensor frame, and
+//! `poses_world_from_scan.txt` (world = the first view's frame); `eval` registers view 1 onto
+//! view 0, as it registers scan k + 1 onto scan k. Two sensors' samplings, range
 //! noise and occlusion make the pair harder than a scan paired with itself, with the pose
 //! exact: issue #22's low-overlap validation protocol (docs/RESULTS.md) crops them further.
 
@@ -29,8 +30,8 @@ pub struct SimulateRoomsArgs {
     /// keeps the procedural furniture only.
     #[arg(long, num_args = 1..)]
     meshes: Vec<PathBuf>,
-    /// The pair's views are drawn again until more than this fraction of the source's points
-    /// has a target point within 5 cm under the true pose.
+    /// The pair's views are drawn again until more than this fraction of the first view's
+    /// points has a point of the second within 5 cm under the true pose.
     #[arg(long, default_value_t = 0.5)]
     min_overlap: f64,
     /// Seed of the viewpoints and the range noise.

@@ -262,11 +262,12 @@ impl SimulatedScans {
         Ok(pair)
     }
 
-    /// Pair `index` under `seed` as the sensors took it: the same scene, viewpoints and
-    /// sensor noise as [`SimulatedScans::sample`] draws, each scan in its sensor frame with
-    /// neither the pre-grid nor the augmentation, and the exact `t_tgt_from_src` — a posed
-    /// pair of distinct scans for evaluation (`simulate-rooms`). The overlap rule is
-    /// the configuration's, measured on the raw scans.
+    /// Pair `index` under `seed` as the sensors took it: the scene and the sequence of drawn
+    /// viewpoints and sensor noise of [`SimulatedScans::sample`], each scan in its sensor
+    /// frame with neither the pre-grid nor the augmentation, and the exact `t_tgt_from_src` —
+    /// a posed pair of distinct scans for evaluation (`simulate-rooms`). The overlap rule is
+    /// the configuration's, measured on the raw scans, so the views accepted can be a later
+    /// (or earlier) draw than the ones `sample` accepts.
     ///
     /// # Errors
     /// As [`SimulatedScans::sample`].
