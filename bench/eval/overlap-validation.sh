@@ -8,6 +8,7 @@
 # below 30 %: that level has 15 problems per seed, and eval exits 1 for the failed pair.
 # usage: bench/eval/overlap-validation.sh BIN OUT [ESTIMATOR...]   (default: ransac sc2 mac)
 #   EXTRA="--knn 1" bench/eval/overlap-validation.sh ...: extra eval flags
+#   DESC="--descriptor msvconv" bench/eval/overlap-validation.sh ...: another descriptor
 #   SEEDS="0 1 2 3 4" bench/eval/overlap-validation.sh ...: other seeds (default 0 1 2)
 set -eu
 X=$1; O=$2; shift 2
@@ -27,7 +28,7 @@ for s in ${SEEDS:-0 1 2}; do
   for e in $E; do
     # shellcheck disable=SC2086
     "$X" eval --dataset scans --root "$R" --voxel 0.025 --max-rre-deg 15 --max-rte-m 0.3 \
-      --descriptor fpfh --estimator "$e" --refine --perturb so3 --sweep overlap --seed "$s" \
+      ${DESC:---descriptor fpfh} --estimator "$e" --refine --perturb so3 --sweep overlap --seed "$s" \
       --quiet --out "$O/seed$s" ${EXTRA:-} > /dev/null || [ $? -eq 1 ]  # 1: a pair failed
   done
 done
