@@ -121,6 +121,29 @@ fn every_command_takes_the_same_estimator_names() {
 }
 
 #[test]
+fn sc2_and_mac_parameters_are_flags_that_reach_the_estimator() {
+    let dir = scratch("estimator-flags");
+    write_pair(&dir);
+    // Out-of-range values reach the estimator's own check: exit 2, the field named.
+    for (extra, field) in [
+        (&["--estimator", "sc2", "--sc2-consensus-size", "2"][..], "consensus_size"),
+        (&["--estimator", "mac", "--mac-max-graph-nodes", "2"], "max_graph_nodes"),
+        (&["--estimator", "sc2", "--sc2-compatibility-m=-1"], "compatibility_m"),
+    ] {
+        let mut args = vec!["register", "src.ply", "tgt.ply", "--voxel", "0.025"];
+        args.extend_from_slice(extra);
+        let o = msreg(&dir, &args, &[]);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}");
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(stderr.contains(field), "{extra:?}: {stderr}");
+    }
+    let ok = ["register", "src.ply", "tgt.ply", "--voxel", "0.025", "--estimator", "sc2"];
+    let o = msreg(&dir, &[&ok[..], &["--sc2-consensus-size", "30"]].concat(), &[]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn an_error_names_its_cause_once() {
     let o = msreg(&std::env::temp_dir(), &["register", "missing-src.ply", "b.ply"], &[]);
     let stderr = String::from_utf8_lossy(&o.stderr);

@@ -95,12 +95,8 @@ impl AnyEstimator {
                 inlier_distance_m: config.ransac_distance_m(),
                 ..FgrConfig::tp3d()
             })?),
-            EstimatorKind::Sc2 => {
-                Self::Sc2(Sc2::new(Sc2Config::scaled_to_voxel(f64::from(config.base_voxel_m)))?)
-            }
-            EstimatorKind::Mac => {
-                Self::Mac(Mac::new(MacConfig::scaled_to_voxel(f64::from(config.base_voxel_m)))?)
-            }
+            EstimatorKind::Sc2 => Self::Sc2(Sc2::new(sc2_config(config))?),
+            EstimatorKind::Mac => Self::Mac(Mac::new(mac_config(config))?),
         })
     }
 
@@ -138,6 +134,18 @@ pub fn teaser_config(config: &PipelineConfig) -> TeaserConfig {
         polish: true,
         ..TeaserConfig::paper_3dmatch()
     }
+}
+
+/// The pipeline's SC²-PCR: the paper's 3DMatch lengths scaled by the base voxel / 0.025
+/// ([`Sc2Config::scaled_to_voxel`]). Start from it to change one parameter.
+pub fn sc2_config(config: &PipelineConfig) -> Sc2Config {
+    Sc2Config::scaled_to_voxel(f64::from(config.base_voxel_m))
+}
+
+/// The pipeline's MAC: the paper's 3DMatch lengths scaled by the base voxel / 0.025
+/// ([`MacConfig::scaled_to_voxel`]). Start from it to change one parameter.
+pub fn mac_config(config: &PipelineConfig) -> MacConfig {
+    MacConfig::scaled_to_voxel(f64::from(config.base_voxel_m))
 }
 
 impl RobustEstimator for AnyEstimator {

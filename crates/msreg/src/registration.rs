@@ -4,10 +4,10 @@
 use std::sync::Arc;
 
 use msreg_geometry::PointCloud;
-use msreg_robust::TeaserConfig;
+use msreg_robust::{MacConfig, Sc2Config, TeaserConfig};
 use nalgebra::Isometry3;
 
-use crate::estimator::teaser_config;
+use crate::estimator::{mac_config, sc2_config, teaser_config};
 use crate::pipeline::{Outcome, configured};
 use crate::{
     AnyDescriptor, AnyEstimator, DescribeAt, DescriptorChoice, EstimatorKind, NormalsTowards,
@@ -16,6 +16,8 @@ use crate::{
 
 /// A change to TEASER's default settings at the chosen voxel.
 type TeaserEdit = Arc<dyn Fn(TeaserConfig) -> TeaserConfig + Send + Sync>;
+type Sc2Edit = Arc<dyn Fn(Sc2Config) -> Sc2Config + Send + Sync>;
+type MacEdit = Arc<dyn Fn(MacConfig) -> MacConfig + Send + Sync>;
 
 /// Builds a [`Registration`]; every setting has the pipeline's default
 /// ([`PipelineConfig::for_base_voxel`]): FPFH, RANSAC, ICP on, the voxel chosen from the data.
@@ -32,6 +34,8 @@ pub struct RegistrationBuilder {
     knn: Option<usize>,
     verify_hypotheses: Option<usize>,
     teaser: Option<TeaserEdit>,
+    sc2: Option<Sc2Edit>,
+    mac: Option<MacEdit>,
 }
 
 impl std::fmt::Debug for RegistrationBuilder {
@@ -48,6 +52,8 @@ impl std::fmt::Debug for RegistrationBuilder {
             .field("knn", &self.knn)
             .field("verify_hypotheses", &self.verify_hypotheses)
             .field("teaser", &self.teaser.as_ref().map(|_| "edited"))
+            .field("sc2", &self.sc2.as_ref().map(|_| "edited"))
+            .field("mac", &self.mac.as_ref().map(|_| "edited"))
             .finish()
     }
 }
@@ -124,6 +130,21 @@ impl RegistrationBuilder {
         edit: impl Fn(TeaserConfig) -> TeaserConfig + Send + Sync + 'static,
     ) -> Self {
         self.teaser = Some(Arc::new(edit));
+        self
+    }
+
+    /// Edits SC²-PCR's settings (used with [`EstimatorKind::Sc2`]): `edit` receives the
+    /// defaults at the pair's voxel ([`crate::estimator::sc2_config`]) and returns the settings
+    /// to run with.
+    pub fn sc2(mut self, edit: impl Fn(Sc2Config) -> Sc2Config + Send + Sync + 'static) -> Self {
+        self.sc2 = Some(Arc::new(edit));
+        self
+    }
+
+    /// Edits MAC's settings (used with [`EstimatorKind::Mac`]): `edit` receives the defaults at
+    /// the pair's voxel ([`crate::estimator::mac_config`]) and returns the settings to run with.
+    pub fn mac(mut self, edit: impl Fn(MacConfig) -> MacConfig + Send + Sync + 'static) -> Self {
+        self.mac = Some(Arc::new(edit));
         self
     }
 
@@ -244,17 +265,24 @@ impl Registration {
         Ok((config, from_data))
     }
 
-    /// The estimator for `config`: the chosen kind with its defaults, TEASER edited as the
-    /// builder says.
+    /// The estimator for `config`: the chosen kind with its defaults, TEASER, SC²-PCR or MAC
+    /// edited as the builder says.
     ///
     /// # Errors
     /// If a derived or edited parameter is invalid.
     pub fn estimator_for(&self, config: &PipelineConfig) -> Result<AnyEstimator> {
-        match (self.settings.estimator, &self.settings.teaser) {
-            (EstimatorKind::Teaser, Some(edit)) => {
+        let s = &self.settings;
+        match (s.estimator, &s.teaser, &s.sc2, &s.mac) {
+            (EstimatorKind::Teaser, Some(edit), _, _) => {
                 Ok(AnyEstimator::Teaser(msreg_robust::Teaser::new(edit(teaser_config(config)))?))
             }
-            (kind, _) => AnyEstimator::new(kind, config),
+            (EstimatorKind::Sc2, _, Some(edit), _) => {
+                Ok(AnyEstimator::Sc2(msreg_robust::Sc2::new(edit(sc2_config(config)))?))
+            }
+            (EstimatorKind::Mac, _, _, Some(edit)) => {
+                Ok(AnyEstimator::Mac(msreg_robust::Mac::new(edit(mac_config(config)))?))
+            }
+            (kind, ..) => AnyEstimator::new(kind, config),
         }
     }
 
