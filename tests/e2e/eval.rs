@@ -382,3 +382,29 @@ fn verified_hypotheses_are_scored_against_the_ground_truth() {
     }
     std::fs::remove_dir_all(&root).unwrap();
 }
+
+#[test]
+fn eval_runs_sc2_with_the_overrides_given_and_keys_resume_on_them() {
+    let root = std::env::temp_dir().join(format!("msreg-e2e-sc2-flags-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let scene = root.join("rooms");
+    write_fixture(&scene);
+    let config_in = |dir: &str, consensus_size: Option<usize>| {
+        let mut c =
+            EvalConfig::paper(Dataset::ThreeDMatch, &scene, EstimatorKind::Sc2, &root.join(dir));
+        c.normals_towards = msreg::NormalsTowards::Origin;
+        c.sc2.consensus_size = consensus_size;
+        c
+    };
+    let plain = config_in("plain", None);
+    assert!(!plain.fingerprint().contains("sc2="), "no overrides, the old resume key");
+    assert_ne!(config_in("plain", Some(30)).fingerprint(), plain.fingerprint());
+    // An invalid override reaches SC²-PCR's own check: every pair fails, naming the field.
+    let report = run(&config_in("bad", Some(2))).unwrap();
+    assert!(report.results.is_empty());
+    assert_eq!(report.failed.len(), 2, "{:?}", report.failed);
+    assert!(report.failed.iter().all(|f| format!("{f:?}").contains("consensus_size")));
+    let report = run(&config_in("ok", Some(30))).unwrap();
+    assert_eq!(report.results.len(), 2, "{:?}", report.failed);
+    std::fs::remove_dir_all(&root).unwrap();
+}

@@ -148,6 +148,71 @@ pub fn mac_config(config: &PipelineConfig) -> MacConfig {
     MacConfig::scaled_to_voxel(f64::from(config.base_voxel_m))
 }
 
+/// Changes to [`sc2_config`]'s defaults, one per parameter (`None` keeps the default): what
+/// `register --sc2-*` and `eval --sc2-*` give, applied at each pair's voxel.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Sc2Overrides {
+    /// [`Sc2Config::compatibility_m`].
+    pub compatibility_m: Option<f64>,
+    /// [`Sc2Config::inlier_distance_m`].
+    pub inlier_distance_m: Option<f64>,
+    /// [`Sc2Config::seed_ratio`].
+    pub seed_ratio: Option<f64>,
+    /// [`Sc2Config::consensus_size`].
+    pub consensus_size: Option<usize>,
+    /// [`Sc2Config::nms_radius_m`].
+    pub nms_radius_m: Option<f64>,
+}
+
+impl Sc2Overrides {
+    /// `defaults` with the given parameters replaced.
+    pub fn apply(&self, defaults: Sc2Config) -> Sc2Config {
+        Sc2Config {
+            compatibility_m: self.compatibility_m.unwrap_or(defaults.compatibility_m),
+            inlier_distance_m: self.inlier_distance_m.unwrap_or(defaults.inlier_distance_m),
+            seed_ratio: self.seed_ratio.unwrap_or(defaults.seed_ratio),
+            consensus_size: self.consensus_size.unwrap_or(defaults.consensus_size),
+            nms_radius_m: self.nms_radius_m.unwrap_or(defaults.nms_radius_m),
+        }
+    }
+
+    /// Whether nothing is replaced.
+    pub fn is_empty(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
+/// Changes to [`mac_config`]'s defaults, one per parameter (`None` keeps the default): what
+/// `register --mac-*` and `eval --mac-*` give, applied at each pair's voxel.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct MacOverrides {
+    /// [`MacConfig::compatibility_m`].
+    pub compatibility_m: Option<f64>,
+    /// [`MacConfig::inlier_distance_m`].
+    pub inlier_distance_m: Option<f64>,
+    /// [`MacConfig::max_graph_nodes`].
+    pub max_graph_nodes: Option<usize>,
+    /// [`MacConfig::max_search_words`].
+    pub max_search_words: Option<usize>,
+}
+
+impl MacOverrides {
+    /// `defaults` with the given parameters replaced.
+    pub fn apply(&self, defaults: MacConfig) -> MacConfig {
+        MacConfig {
+            compatibility_m: self.compatibility_m.unwrap_or(defaults.compatibility_m),
+            inlier_distance_m: self.inlier_distance_m.unwrap_or(defaults.inlier_distance_m),
+            max_graph_nodes: self.max_graph_nodes.unwrap_or(defaults.max_graph_nodes),
+            max_search_words: self.max_search_words.unwrap_or(defaults.max_search_words),
+        }
+    }
+
+    /// Whether nothing is replaced.
+    pub fn is_empty(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
 impl RobustEstimator for AnyEstimator {
     type Error = msreg_robust::Error;
 

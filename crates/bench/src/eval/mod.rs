@@ -34,14 +34,14 @@ use crate::report::{
 use crate::splits::{Split, TrainingScans};
 use msreg_geometry::PointCloud;
 use msreg_geometry::transform::matrix_rows;
-use msreg_robust::Teaser;
+use msreg_robust::{Mac, Sc2, Teaser};
 use nalgebra::{Isometry3, Point3};
 use rand::SeedableRng as _;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use cache::CachedFragment;
-use msreg::estimator::teaser_config;
+use msreg::estimator::{MacOverrides, Sc2Overrides, mac_config, sc2_config, teaser_config};
 use msreg::pipeline::configured;
 use msreg::{
     AnyDescriptor, AnyEstimator, ConfigurablePipeline, DescribeAt, DescriptorChoice, EstimatorKind,
@@ -86,6 +86,10 @@ pub struct EvalConfig {
     pub verify: Option<usize>,
     /// TEASER's noise bound, metres; `None`: 0.1 m scaled by `base voxel / 0.025`.
     pub noise_bound_m: Option<f64>,
+    /// Changes to SC²-PCR's defaults at each pair's voxel (none by default).
+    pub sc2: Sc2Overrides,
+    /// Changes to MAC's defaults at each pair's voxel (none by default).
+    pub mac: MacOverrides,
     /// Seed of every random choice.
     pub seed: u64,
     /// Applied to every pair, in order, before it is evaluated (the robustness harness,
@@ -131,6 +135,8 @@ impl EvalConfig {
             knn: None,
             verify: None,
             noise_bound_m: None,
+            sc2: Sc2Overrides::default(),
+            mac: MacOverrides::default(),
             seed: 0,
             perturbations: Vec::new(),
             split: None,
@@ -147,7 +153,7 @@ impl EvalConfig {
         format!(
             "dataset={} descriptor={} model={:?} model_fnv64={:?} estimator={} voxel={:?} \
              points={} tau1={} rot<{} trans<{} normals={:?} refine={} noise_bound={:?} seed={} \
-             perturb={} knn={:?}{}",
+             perturb={} knn={:?}{}{}{}",
             self.dataset.name(),
             self.descriptor.name(),
             self.descriptor.model().and_then(Path::file_name),
@@ -167,7 +173,9 @@ impl EvalConfig {
             self.perturbation_label(),
             self.knn,
             // Absent when unset, so that earlier runs' results still resume.
-            self.verify.map(|k| format!(" verify={k}")).unwrap_or_default()
+            self.verify.map(|k| format!(" verify={k}")).unwrap_or_default(),
+            if self.sc2.is_empty() { String::new() } else { format!(" sc2={:?}", self.sc2) },
+            if self.mac.is_empty() { String::new() } else { format!(" mac={:?}", self.mac) },
         )
     }
 
@@ -607,6 +615,8 @@ fn pipeline(
                 ..teaser_config(p)
             })?)
         }
+        (EstimatorKind::Sc2, _) => AnyEstimator::Sc2(Sc2::new(config.sc2.apply(sc2_config(p)))?),
+        (EstimatorKind::Mac, _) => AnyEstimator::Mac(Mac::new(config.mac.apply(mac_config(p)))?),
         (kind, _) => AnyEstimator::new(kind, p)?,
     };
     Ok(configured(p, descriptor, estimator)?)

@@ -6,6 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+use super::estimator_args::{MacArgs, Sc2Args};
 use anyhow::Context as _;
 use clap::{Args, ValueEnum};
 use msreg::{DescriptorChoice, DescriptorKind, EstimatorKind, NormalsTowards};
@@ -78,6 +79,12 @@ pub struct EvalArgs {
     /// TEASER noise bound, metres (default: 0.1 scaled by voxel / 0.025).
     #[arg(long)]
     noise_bound: Option<f64>,
+    /// SC²-PCR parameters (used with `--estimator sc2`).
+    #[command(flatten)]
+    sc2: Sc2Args,
+    /// MAC parameters (used with `--estimator mac`).
+    #[command(flatten)]
+    mac: MacArgs,
     /// RGB-D and scans: pair frame k + gap with frame k.
     #[arg(long, default_value_t = 1)]
     frame_gap: usize,
@@ -208,6 +215,8 @@ fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
     c.knn = args.knn;
     c.verify = args.verify.map(usize::from);
     c.noise_bound_m = args.noise_bound;
+    c.sc2 = args.sc2.overrides();
+    c.mac = args.mac.overrides();
     c.seed = args.seed;
     c.perturbations = args
         .perturb

@@ -3,6 +3,7 @@
 use std::path::{Path, PathBuf};
 
 pub(crate) mod demo;
+pub(crate) mod estimator_args;
 pub(crate) mod eval;
 pub(crate) mod model_info;
 pub(crate) mod pretrain;

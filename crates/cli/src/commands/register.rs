@@ -12,9 +12,9 @@ use msreg::{
 use msreg_geometry::ports::DescriptorExtractor as _;
 use msreg_geometry::transform::matrix_rows;
 use msreg_io::{read_cloud, read_transform, write_ply};
-use msreg_robust::{
-    MacConfig, MaxCliqueMode, RotationTimGraph, Sc2Config, ScaleMode, TeaserConfig,
-};
+use msreg_robust::{MaxCliqueMode, RotationTimGraph, ScaleMode, TeaserConfig};
+
+use super::estimator_args::{MacArgs, Sc2Args};
 use msreg_viz::render::{RegistrationView, RenderConfig, render_registration, save_png};
 use serde_json::json;
 
@@ -154,74 +154,6 @@ impl TeaserArgs {
     }
 }
 
-/// SC²-PCR's parameters as flags; each left out keeps the paper's 3DMatch value, lengths
-/// scaled by the base voxel / 0.025 (`msreg::estimator::sc2_config`), as `eval` runs it.
-#[derive(Debug, Clone, Args)]
-struct Sc2Args {
-    /// SC²-PCR: two matches are compatible when their points' distances differ by less than
-    /// this, metres (the paper's d_thr; default 0.1 scaled).
-    #[arg(long)]
-    sc2_compatibility_m: Option<f64>,
-    /// SC²-PCR: a match is an inlier of a motion within this, metres (default 0.1 scaled).
-    #[arg(long)]
-    sc2_inlier_distance_m: Option<f64>,
-    /// SC²-PCR: seeds, at most this fraction of the matches (default 0.1).
-    #[arg(long)]
-    sc2_seed_ratio: Option<f64>,
-    /// SC²-PCR: matches in a seed's consensus set, the seed included (default 20).
-    #[arg(long)]
-    sc2_consensus_size: Option<usize>,
-    /// SC²-PCR: non-maximum suppression radius of the seeds, metres (default 0.1 scaled).
-    #[arg(long)]
-    sc2_nms_radius_m: Option<f64>,
-}
-
-impl Sc2Args {
-    /// `defaults` (the pipeline's at the pair's voxel) with these flags applied.
-    fn apply(&self, defaults: Sc2Config) -> Sc2Config {
-        Sc2Config {
-            compatibility_m: self.sc2_compatibility_m.unwrap_or(defaults.compatibility_m),
-            inlier_distance_m: self.sc2_inlier_distance_m.unwrap_or(defaults.inlier_distance_m),
-            seed_ratio: self.sc2_seed_ratio.unwrap_or(defaults.seed_ratio),
-            consensus_size: self.sc2_consensus_size.unwrap_or(defaults.consensus_size),
-            nms_radius_m: self.sc2_nms_radius_m.unwrap_or(defaults.nms_radius_m),
-        }
-    }
-}
-
-/// MAC's parameters as flags; each left out keeps the paper's 3DMatch value, lengths scaled
-/// by the base voxel / 0.025 (`msreg::estimator::mac_config`), as `eval` runs it.
-#[derive(Debug, Clone, Args)]
-struct MacArgs {
-    /// MAC: two matches are compatible when their points' distances differ by less than this,
-    /// metres (default 0.1 scaled).
-    #[arg(long)]
-    mac_compatibility_m: Option<f64>,
-    /// MAC: a match is an inlier of a motion within this, metres (default 0.1 scaled).
-    #[arg(long)]
-    mac_inlier_distance_m: Option<f64>,
-    /// MAC: at most this many matches enter the graph, the best by second-order degree
-    /// (default 1000).
-    #[arg(long)]
-    mac_max_graph_nodes: Option<usize>,
-    /// MAC: bit-set words the clique search may touch before it stops with the cliques found,
-    /// its time bound (default 2·10⁷).
-    #[arg(long)]
-    mac_max_search_words: Option<usize>,
-}
-
-impl MacArgs {
-    /// `defaults` (the pipeline's at the pair's voxel) with these flags applied.
-    fn apply(&self, defaults: MacConfig) -> MacConfig {
-        MacConfig {
-            compatibility_m: self.mac_compatibility_m.unwrap_or(defaults.compatibility_m),
-            inlier_distance_m: self.mac_inlier_distance_m.unwrap_or(defaults.inlier_distance_m),
-            max_graph_nodes: self.mac_max_graph_nodes.unwrap_or(defaults.max_graph_nodes),
-            max_search_words: self.mac_max_search_words.unwrap_or(defaults.max_search_words),
-        }
-    }
-}
-
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum CliqueMode {
     /// Provably maximum clique (branch and bound, with the time limit).
@@ -333,7 +265,7 @@ pub(crate) fn builder(args: &RegisterArgs) -> msreg::RegistrationBuilder {
             DescriptorChoice::Msvconv { model: super::model_or_default(args.model.as_deref()) }
         }
     };
-    let (teaser, sc2, mac) = (args.teaser.clone(), args.sc2.clone(), args.mac.clone());
+    let (teaser, sc2, mac) = (args.teaser.clone(), args.sc2.overrides(), args.mac.overrides());
     let mut builder = Registration::builder()
         .descriptor(descriptor)
         .estimator(args.estimator)
