@@ -137,6 +137,10 @@ fn sc2_and_mac_parameters_are_flags_that_reach_the_estimator() {
         let stderr = String::from_utf8_lossy(&o.stderr);
         assert!(stderr.contains(field), "{extra:?}: {stderr}");
     }
+    let demo = ["demo", "--estimator", "sc2", "--sc2-consensus-size", "2", "--out-dir", "demo"];
+    let o = msreg(&dir, &demo, &[]);
+    assert_eq!(o.status.code(), Some(2), "demo");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("consensus_size"), "demo");
     let ok = ["register", "src.ply", "tgt.ply", "--voxel", "0.025", "--estimator", "sc2"];
     let o = msreg(&dir, &[&ok[..], &["--sc2-consensus-size", "30"]].concat(), &[]);
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));

@@ -100,6 +100,25 @@ impl AnyEstimator {
         })
     }
 
+    /// As [`AnyEstimator::new`], with SC²-PCR's and MAC's defaults changed by `sc2` and `mac`
+    /// (each used only by its own kind).
+    ///
+    /// # Errors
+    /// If a derived or changed parameter is invalid.
+    pub fn with_overrides(
+        kind: EstimatorKind,
+        config: &PipelineConfig,
+        sc2: &Sc2Overrides,
+        mac: &MacOverrides,
+    ) -> Result<Self> {
+        config.check()?;
+        Ok(match kind {
+            EstimatorKind::Sc2 => Self::Sc2(Sc2::new(sc2.apply(sc2_config(config)))?),
+            EstimatorKind::Mac => Self::Mac(Mac::new(mac.apply(mac_config(config)))?),
+            kind => Self::new(kind, config)?,
+        })
+    }
+
     /// Which kind this is.
     pub fn kind(&self) -> EstimatorKind {
         match self {

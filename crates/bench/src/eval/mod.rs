@@ -34,14 +34,14 @@ use crate::report::{
 use crate::splits::{Split, TrainingScans};
 use msreg_geometry::PointCloud;
 use msreg_geometry::transform::matrix_rows;
-use msreg_robust::{Mac, Sc2, Teaser};
+use msreg_robust::Teaser;
 use nalgebra::{Isometry3, Point3};
 use rand::SeedableRng as _;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use cache::CachedFragment;
-use msreg::estimator::{MacOverrides, Sc2Overrides, mac_config, sc2_config, teaser_config};
+use msreg::estimator::{MacOverrides, Sc2Overrides, teaser_config};
 use msreg::pipeline::configured;
 use msreg::{
     AnyDescriptor, AnyEstimator, ConfigurablePipeline, DescribeAt, DescriptorChoice, EstimatorKind,
@@ -615,9 +615,7 @@ fn pipeline(
                 ..teaser_config(p)
             })?)
         }
-        (EstimatorKind::Sc2, _) => AnyEstimator::Sc2(Sc2::new(config.sc2.apply(sc2_config(p)))?),
-        (EstimatorKind::Mac, _) => AnyEstimator::Mac(Mac::new(config.mac.apply(mac_config(p)))?),
-        (kind, _) => AnyEstimator::new(kind, p)?,
+        (kind, _) => AnyEstimator::with_overrides(kind, p, &config.sc2, &config.mac)?,
     };
     Ok(configured(p, descriptor, estimator)?)
 }

@@ -20,6 +20,8 @@ use msreg_model::MsSvConvExtractor;
 use msreg_viz::render::{RegistrationView, RenderConfig, render_registration, save_png};
 use nalgebra::Isometry3;
 
+use super::estimator_args::{MacArgs, Sc2Args};
+
 /// 3DMatch's success thresholds (rotation, translation), which the demo must meet.
 const SUCCESS_DEG_M: (f64, f64) = (15.0, 0.3);
 
@@ -39,6 +41,21 @@ pub struct DemoArgs {
     /// RANSAC for FPFH), with its defaults at each pair's voxel.
     #[arg(long, value_enum)]
     estimator: Option<EstimatorKind>,
+    /// SC²-PCR parameters (used with `--estimator sc2`).
+    #[command(flatten)]
+    sc2: Sc2Args,
+    /// MAC parameters (used with `--estimator mac`).
+    #[command(flatten)]
+    mac: MacArgs,
+}
+
+/// `kind` at `config`'s voxel with the SC²-PCR / MAC flags applied.
+fn estimator(
+    kind: EstimatorKind,
+    config: &PipelineConfig,
+    args: &DemoArgs,
+) -> msreg::Result<AnyEstimator> {
+    AnyEstimator::with_overrides(kind, config, &args.sc2.overrides(), &args.mac.overrides())
 }
 
 /// One registration method of the demo.
@@ -140,7 +157,7 @@ fn register_and_report(
         Method::Fpfh => {
             let config = PipelineConfig::for_base_voxel(0.025, args.seed);
             let kind = args.estimator.unwrap_or(EstimatorKind::Ransac);
-            let pipeline = classical_with(&config, AnyEstimator::new(kind, &config)?)?;
+            let pipeline = classical_with(&config, estimator(kind, &config, args)?)?;
             let outcome = pipeline.run(src, tgt, &config)?;
             (outcome, config, format!("fpfh + {kind} + icp"), name.to_owned())
         }
@@ -149,7 +166,7 @@ fn register_and_report(
             let mut config = PipelineConfig::for_base_voxel(finest_m as f32, args.seed);
             config.describe_at = DescribeAt::BaseGrid;
             let kind = args.estimator.unwrap_or(EstimatorKind::Teaser);
-            let estimator = AnyEstimator::new(kind, &config)?;
+            let estimator = estimator(kind, &config, args)?;
             let pipeline =
                 learned_with(&config, (*extractor).clone(), model.to_path_buf(), estimator)?;
             let outcome = pipeline.run(src, tgt, &config)?;

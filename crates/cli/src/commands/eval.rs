@@ -6,7 +6,6 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use super::estimator_args::{MacArgs, Sc2Args};
 use anyhow::Context as _;
 use clap::{Args, ValueEnum};
 use msreg::{DescriptorChoice, DescriptorKind, EstimatorKind, NormalsTowards};
@@ -17,6 +16,8 @@ use msreg_bench::eval::{EvalConfig, Progress, Shard, Silent, merge, run_with};
 use msreg_bench::metrics::SuccessThresholds;
 use msreg_bench::perturb::Perturbation;
 use msreg_bench::splits::Split;
+
+use super::estimator_args::{MacArgs, Sc2Args};
 
 /// Arguments of `eval`.
 #[derive(Debug, Args)]
