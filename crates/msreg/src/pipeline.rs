@@ -125,7 +125,7 @@ impl Estimated {
 /// What verification chose, as [`Estimated`] reports it.
 struct Verified {
     estimate: Estimate,
-    valid: bool,
+    /// The chosen hypothesis's refinement; `None` when none counted as found.
     refinement: Option<Refinement>,
     candidates: Vec<(Estimate, Refinement)>,
     chosen: Option<usize>,
@@ -536,23 +536,22 @@ where
             let refinement =
                 if valid { self.refine(src, tgt, &estimate.t_tgt_from_src)? } else { None };
             let refine_s = clock.elapsed().as_secs_f64();
-            let (candidates, chosen_candidate) = (Vec::new(), None);
             return Ok(Estimated {
                 estimate,
                 valid,
                 refinement,
                 estimate_s,
                 refine_s,
-                candidates,
-                chosen_candidate,
+                candidates: Vec::new(),
+                chosen_candidate: None,
             });
         }
-        let Verified { estimate, valid, refinement, candidates, chosen } =
+        let Verified { estimate, refinement, candidates, chosen } =
             self.verified(matches, src, tgt, config)?;
         let estimate_s = clock.elapsed().as_secs_f64();
         Ok(Estimated {
             estimate,
-            valid,
+            valid: refinement.is_some(),
             refinement,
             estimate_s,
             refine_s: 0.0,
@@ -612,8 +611,7 @@ where
             (None, Some(estimate)) => (estimate, None),
             (None, None) => (self.estimate(matches, config)?.0, None),
         };
-        let valid = refinement.is_some();
-        Ok(Verified { estimate, valid, refinement, candidates, chosen: best })
+        Ok(Verified { estimate, refinement, candidates, chosen: best })
     }
 
     /// Stage 5: refines `t_tgt_from_src` on the base-grid clouds, when the pipeline has a

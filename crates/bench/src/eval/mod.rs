@@ -747,8 +747,6 @@ pub fn evaluate_pair(
     let t_est = found.t_tgt_from_src;
 
     let errors = registration_errors(&t_est, &pair.t_tgt_from_src, &config.thresholds);
-    let verified = verified_candidates(&found, &matches, p.base_voxel_m, pair, config);
-    let found = Found { verified, ..found };
     let sample = sre_sample(&src_pts, config.num_points, config.seed);
     let sre = scaled_registration_error(&sample, &t_est, &pair.t_tgt_from_src)?;
     let rr_error = match (&pair.information, pair.consecutive) {
@@ -790,7 +788,7 @@ pub fn evaluate_pair(
         times,
         cached_descriptors: src.cached && tgt.cached,
         seen_in_training: false,
-        verified: found.verified,
+        verified: verified_candidates(&found, &matches, p.base_voxel_m, pair, config),
     })
 }
 
@@ -805,8 +803,6 @@ struct Found {
     candidates: Vec<(msreg_geometry::ports::Estimate, msreg_geometry::ports::Refinement)>,
     /// The chosen one's position in `candidates`.
     chosen_candidate: Option<usize>,
-    /// `candidates` against the ground truth ([`PairResult::verified`]).
-    verified: Vec<VerifiedCandidate>,
 }
 
 /// Correspondences of `matches` that `t_tgt_from_src` brings closer than `distance_m` (strictly,
@@ -872,7 +868,6 @@ fn estimate_and_refine(
             refine_s: found.refine_s,
             candidates: found.candidates,
             chosen_candidate: found.chosen_candidate,
-            verified: Vec::new(),
         }),
         // The estimator failing (too few matches, degenerate input) is a missed
         // registration; a refiner that fails or a configuration that cannot run is not.
@@ -886,7 +881,6 @@ fn estimate_and_refine(
                 refine_s: 0.0,
                 candidates: Vec::new(),
                 chosen_candidate: None,
-                verified: Vec::new(),
             })
         }
         Err(e) => Err(e.into()),

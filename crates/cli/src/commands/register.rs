@@ -13,10 +13,10 @@ use msreg_geometry::ports::DescriptorExtractor as _;
 use msreg_geometry::transform::matrix_rows;
 use msreg_io::{read_cloud, read_transform, write_ply};
 use msreg_robust::{MaxCliqueMode, RotationTimGraph, ScaleMode, TeaserConfig};
-
-use super::estimator_args::{MacArgs, Sc2Args};
 use msreg_viz::render::{RegistrationView, RenderConfig, render_registration, save_png};
 use serde_json::json;
+
+use super::estimator_args::{MacArgs, Sc2Args};
 
 /// Arguments of `register`.
 #[derive(Debug, Args)]

@@ -13,6 +13,8 @@ use nalgebra::Isometry3;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use super::simulate_scans::write_posed_views;
+
 /// Arguments of `simulate-rooms`.
 #[derive(Debug, Args)]
 pub struct SimulateRoomsArgs {
@@ -56,19 +58,9 @@ pub(crate) fn run(args: &SimulateRoomsArgs) -> anyhow::Result<ExitCode> {
     let source = SimulatedScans::new(config, options)?;
     for index in 0..args.rooms {
         let pair = source.scans(index, args.seed)?;
-        let folder = args.out.join(format!("room-{index:03}"));
-        std::fs::create_dir_all(&folder)?;
         let views =
             [(&pair.src, Isometry3::identity()), (&pair.tgt, pair.t_tgt_from_src.inverse())];
-        let mut poses = Vec::with_capacity(2);
-        for (k, (scan, t_world_from_scan)) in views.into_iter().enumerate() {
-            let name = format!("view_{k:03}.ply");
-            let path = folder.join(&name);
-            msreg_io::write_ply(&path, scan)?;
-            println!("{} ({} points)", path.display(), scan.len());
-            poses.push((name, t_world_from_scan));
-        }
-        msreg_io::write_named_poses(&folder.join("poses_world_from_scan.txt"), &poses)?;
+        write_posed_views(&args.out.join(format!("room-{index:03}")), views)?;
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -5,10 +5,11 @@
 //! scans of docs/MODELS.md are the split's dragon meshes seen this way).
 
 use clap::Args;
+use msreg_geometry::PointCloud;
 use msreg_geometry::synthetic::{DepthCamera, ObjectScene, turntable_scans};
 use msreg_udge::sources::load_meshes;
-use nalgebra::UnitQuaternion;
-use std::path::PathBuf;
+use nalgebra::{Isometry3, UnitQuaternion};
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Arguments of `simulate-scans`.
@@ -76,17 +77,28 @@ pub(crate) fn run(args: &SimulateScansArgs) -> anyhow::Result<ExitCode> {
         args.step_deg,
         args.seed,
     )?;
-    std::fs::create_dir_all(&args.out)?;
-    let mut poses = Vec::with_capacity(scans.len());
-    for (k, (scan, pose)) in scans.iter().enumerate() {
-        let name = format!("view_{k:03}.ply");
-        let path = args.out.join(&name);
-        msreg_io::write_ply(&path, scan)?;
-        println!("{} ({} points)", path.display(), scan.len());
-        poses.push((name, *pose));
-    }
-    let pose_file = args.out.join("poses_world_from_scan.txt");
-    msreg_io::write_named_poses(&pose_file, &poses)?;
+    let pose_file = write_posed_views(&args.out, scans.iter().map(|(scan, pose)| (scan, *pose)))?;
     println!("{}", pose_file.display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// Writes `views` (each scan in its sensor frame, with `T_world_from_scan`) into `folder` as
+/// `eval --dataset scans` reads them — `view_NNN.ply` in order and
+/// `poses_world_from_scan.txt` — printing each file; returns the pose file's path.
+pub(crate) fn write_posed_views<'a>(
+    folder: &Path,
+    views: impl IntoIterator<Item = (&'a PointCloud, Isometry3<f64>)>,
+) -> anyhow::Result<PathBuf> {
+    std::fs::create_dir_all(folder)?;
+    let mut poses = Vec::new();
+    for (k, (scan, t_world_from_scan)) in views.into_iter().enumerate() {
+        let name = format!("view_{k:03}.ply");
+        let path = folder.join(&name);
+        msreg_io::write_ply(&path, scan)?;
+        println!("{} ({} points)", path.display(), scan.len());
+        poses.push((name, t_world_from_scan));
+    }
+    let pose_file = folder.join("poses_world_from_scan.txt");
+    msreg_io::write_named_poses(&pose_file, &poses)?;
+    Ok(pose_file)
 }
