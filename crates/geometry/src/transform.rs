@@ -45,7 +45,15 @@ pub fn isometry_from_matrix(m: &Matrix4<f64>) -> Result<Isometry3<f64>> {
     if r.determinant() < 0.0 {
         return Err(invalid("rotation block is a reflection"));
     }
-    let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&r));
+    let svd = r.svd(true, true);
+    let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
+        return Err(invalid("rotation block has no singular value decomposition"));
+    };
+    // The nearest rotation U Vᵀ, in closed form at every angle. (nalgebra's iterative
+    // `Rotation3::from_matrix` starts at the identity and stalls near a half turn, which
+    // read a 180° pose several degrees off.)
+    let nearest = Rotation3::from_matrix_unchecked(u * v_t);
+    let rotation = UnitQuaternion::from_rotation_matrix(&nearest);
     let t = m.fixed_view::<3, 1>(0, 3);
     Ok(Isometry3::from_parts(Translation3::new(t[0], t[1], t[2]), rotation))
 }
@@ -85,6 +93,27 @@ mod tests {
         assert!(rotation_error_deg(&t, &back) < 1e-6);
         assert!(translation_error_m(&t, &back) < 1e-12);
         assert_eq!(matrix_rows(&t)[3], [0.0, 0.0, 0.0, 1.0]);
+    }
+
+    #[test]
+    fn half_turns_and_printed_matrices_round_trip() {
+        // A half turn is where an iterative polar decomposition started at the identity
+        // stalls: the turntable views at 180° and the Stanford bunny's bun180 pose.
+        let axes = [Vector3::x(), Vector3::y(), Vector3::z(), Vector3::new(1.0, -2.0, 0.5)];
+        for axis in axes {
+            for angle_deg in [90.0, 150.0, 179.0, 180.0] {
+                let t = Isometry3::new(
+                    Vector3::new(0.1, 0.2, 0.3),
+                    axis.normalize() * f64::to_radians(angle_deg),
+                );
+                let back = isometry_from_matrix(&t.to_homogeneous()).unwrap();
+                assert!(rotation_error_deg(&t, &back) < 1e-6, "{axis:?} {angle_deg}°");
+                // The same matrix printed to 9 decimals, as the pose files are.
+                let printed = t.to_homogeneous().map(|v| (v * 1e9).round() / 1e9);
+                let back = isometry_from_matrix(&printed).unwrap();
+                assert!(rotation_error_deg(&t, &back) < 1e-6, "printed {axis:?} {angle_deg}°");
+            }
+        }
     }
 
     #[test]

@@ -277,6 +277,28 @@ mod tests {
     }
 
     #[test]
+    fn reads_a_half_turn_as_written() {
+        // simulate-scans' view from the +y axis (its camera rotation is a half turn), as the
+        // command writes it; nalgebra's iterative rotation extraction read it as the identity.
+        let text = "view_002.ply\n\
+            -1.0 1.5848095757158825e-17 -5.914589856893349e-17 3.250040415429965e-17\n\
+            6.123233995736766e-17 0.25881904510252074 -0.9659258262890683 0.5307718793194527\n\
+            0.0 -0.9659258262890683 -0.25881904510252074 0.14221989642879665\n\
+            0.0 0.0 0.0 1.0\n";
+        let pose = parse_named_poses(text, "t").unwrap()[0].1;
+        let expected = msreg_geometry::synthetic::look_at(
+            nalgebra::Point3::new(0.0, 0.5307718793194527, 0.14221989642879665),
+            nalgebra::Point3::origin(),
+        );
+        assert!(
+            rotation_error_deg(&pose, &expected) < 1e-6,
+            "{}",
+            rotation_error_deg(&pose, &expected)
+        );
+        assert!(translation_error_m(&pose, &expected) < 1e-9);
+    }
+
+    #[test]
     fn parses_whitespace_comma_and_comment_forms() {
         let t = parse_transform("# T\n\n1 0 0 0.5\n0 1 0 0\n0,0,1,-2\n0 0 0 1\n", "t").unwrap();
         assert_eq!(t.translation.vector, Vector3::new(0.5, 0.0, -2.0));
