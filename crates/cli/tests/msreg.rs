@@ -226,8 +226,10 @@ fn simulated_turntable_scans_lie_on_the_mesh_under_their_poses() {
         "scans",
         "--views",
         "3",
+        // view_002 then looks from 90° round, where the camera's rotation is a half turn
+        // (a pose the reader once took for the identity)
         "--step-deg",
-        "60",
+        "45",
         "--diagonal-m",
         "0.5",
         "--resolution",
@@ -308,11 +310,17 @@ fn scale_correction_writes_a_model_that_records_its_scale() {
         ["scale-correction", "--model", shipped, "--scale", "0.5", "--out", "half.safetensors"];
     let o = msreg(&dir, &args, &[]);
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let scale_of = |model: &str| -> f64 {
+        let o = msreg(&dir, &["model-info", "--model", model, "--json"], &[]);
+        let info: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let scale = info["provenance"]["notes"]["correction_scale"].as_str().unwrap_or("");
+        scale.parse().unwrap_or_else(|_| panic!("{model}: no correction_scale in {info}"))
+    };
+    // The shipped file is scaled already: scales compose.
+    assert_eq!(scale_of("half.safetensors"), scale_of(shipped) * 0.5);
     let o = msreg(&dir, &["model-info", "--model", "half.safetensors", "--json"], &[]);
     let info: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let notes = &info["provenance"]["notes"];
-    // The shipped file is scaled by 0.75 already: scales compose.
-    assert_eq!(notes["correction_scale"], "0.375", "{info}");
     assert_eq!(notes["scaled_from"], shipped);
     let o = msreg(
         &dir,
