@@ -21,8 +21,9 @@ const LEAKY_SLOPE: f64 = 0.2;
 /// Added to norms before dividing, as the reference does.
 const NORM_EPS: f64 = 1e-20;
 /// Rows per block of [`MsSvConv::forward_at`]'s fusion: 512 rows of the widest tensor it
-/// makes (three grids' 33 columns) stay under the 64 Ki elements from which candle 0.11
-/// parallelises an element-wise operation on its own pool.
+/// makes (three grids' 33 columns) stay under the 64 Ki elements from which candle 0.10 and
+/// 0.11 parallelise an element-wise operation on their own pool (0.9, the workspace's, runs
+/// it on the calling thread); the blocks run in parallel on our threads with either.
 const FUSE_BLOCK_ROWS: usize = 512;
 
 /// `LeakyReLU(BN(Linear(x)))` over rows (TP3D's `MLP` block).

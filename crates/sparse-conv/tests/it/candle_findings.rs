@@ -1,4 +1,4 @@
-//! Checks of the feasibility study's claims about candle 0.11, kept as regression guards.
+//! Checks of the feasibility study's claims about candle (0.11, then 0.9), kept as regression guards.
 //!
 //! 1. Parallel CPU element-wise / broadcast ops at 50k × 64 and 50k × 128: compared with a
 //!    plain Rust loop, several times, in child processes with `CANDLE_NUM_THREADS=1` and `=2`
@@ -136,7 +136,7 @@ fn run_child(threads: &str) -> (bool, String) {
 }
 
 /// Regression guard for the feasibility study's "wrong, run-to-run different element-wise
-/// results at 50k × 64 / 128 with several threads". On candle 0.11.1 here this passes at 1
+/// results at 50k × 64 / 128 with several threads". On candle 0.11.1 and 0.9.2 here this passes at 1
 /// and 2 threads (see docs/sparse-conv.md); if a candle upgrade brings the bug
 /// back, this fails and our code must keep the heavy element-wise work in our own kernels
 /// (it already does: conv and BatchNorm never call candle's element-wise path).
@@ -157,7 +157,7 @@ fn candle_parallel_elementwise_agrees_with_a_plain_loop_at_1_and_2_threads() {
 /// (what our slow reference uses) is right. If this test starts failing, candle fixed it:
 /// update docs/sparse-conv.md.
 #[test]
-fn scatter_add_backward_on_candle_0_11_is_wrong_and_index_add_is_right() {
+fn scatter_add_backward_is_wrong_and_index_add_is_right() {
     let dev = Device::Cpu;
     let mut rng = rng(32);
     let loss_grads = |init: &Var, src: &Var, idx: &Tensor, g: &Tensor| {
@@ -181,7 +181,10 @@ fn scatter_add_backward_on_candle_0_11_is_wrong_and_index_add_is_right() {
     assert_eq!(d_src, flat(&g3.gather(&idx3, 0).unwrap()), "src gradient is right");
     let d_init = flat(grads.get(init3.as_tensor()).unwrap());
     let wrong = d_init.iter().zip(flat(&g3)).filter(|(a, b)| **a != *b).count();
-    assert_eq!(wrong, 5, "init gradient: expected the known 0.11.1 bug at 5 entries");
+    assert_eq!(
+        wrong, 5,
+        "init gradient: expected the known bug (candle 0.9.2 and 0.11.1) at 5 entries"
+    );
     // index_add with a shorter src: right.
     let rows = Tensor::new(&[4u32, 1], &dev).unwrap();
     let out2 = init.as_tensor().index_add(&rows, src.as_tensor(), 0).unwrap();
