@@ -334,19 +334,21 @@ fn scale_correction_writes_a_model_that_records_its_scale() {
 
 #[test]
 fn a_training_run_under_a_split_refuses_held_out_inputs() {
-    // A data folder with one training scan and one test scan, and a split naming them.
+    // A data folder with training, validation and test scans, and a split naming them.
     let root = scratch("split-root");
-    std::fs::create_dir_all(root.join("train")).unwrap();
-    std::fs::create_dir_all(root.join("test")).unwrap();
-    write_pair(&root.join("train"));
-    write_pair(&root.join("test"));
+    for group in ["train", "val", "test"] {
+        std::fs::create_dir_all(root.join(group)).unwrap();
+        write_pair(&root.join(group));
+    }
     let split = root.join("split.toml");
-    std::fs::write(&split, "name = \"t\"\ntrain = [\"train/*.ply\"]\ntest = [\"test/*.ply\"]\n")
-        .unwrap();
+    let groups =
+        "train = [\"train/*.ply\"]\nvalidation = [\"val/*.ply\"]\ntest = [\"test/*.ply\"]\n";
+    std::fs::write(&split, format!("name = \"t\"\n{groups}")).unwrap();
     let (split, data) = (split.display().to_string(), root.display().to_string());
     let test_scan = root.join("test/src.ply").display().to_string();
     let test_dir = root.join("test").display().to_string();
     let train_scan = root.join("train/src.ply").display().to_string();
+    let val_scan = root.join("val/src.ply").display().to_string();
     let udge = |scans: &[&str], meshes: &[&str]| {
         let mut args = vec!["udge", "--model", "m.safetensors", "--preset", "3dmatch"];
         args.extend(["--split", &split, "--data-root", &data]);
@@ -368,7 +370,13 @@ fn a_training_run_under_a_split_refuses_held_out_inputs() {
         assert_ne!(code, Some(0), "{scans:?} {meshes:?}");
         assert!(stderr.contains("`test` group"), "{scans:?} {meshes:?}: {stderr}");
     }
-    // The training scan alone passes the check (and the run fails later, for other reasons).
+    // A validation file is a scan to validate on, never a mesh to build scenes from.
+    let (code, stderr) = udge(&[&train_scan], &[&val_scan]);
+    assert_ne!(code, Some(0));
+    assert!(stderr.contains("`validation` group") && stderr.contains("train meshes"), "{stderr}");
+    // Training and validation scans pass the check (and the run fails later, for other reasons).
     let (_, stderr) = udge(&[&train_scan], &[]);
     assert!(!stderr.contains("group") && stderr.contains("1 unlabelled scans"), "{stderr}");
+    let (_, stderr) = udge(&[&train_scan, &val_scan], &[]);
+    assert!(!stderr.contains("group") && stderr.contains("2 unlabelled scans"), "{stderr}");
 }

@@ -52,7 +52,8 @@ impl PresetArg {
 }
 
 /// The shipped general model (learned on rotation-invariant multi-scale FPFH inputs, held out
-/// on every pair of docs/RESULTS.md; docs/MODELS.md, run H): what `--descriptor msvconv` uses
+/// on every pair of docs/RESULTS.md; docs/MODELS.md, run K's step 9062 with its correction
+/// scaled by 0.5): what `--descriptor msvconv` uses
 /// without `--model`, for rooms, objects and outdoor scans at the user's `--voxel`.
 pub(crate) const DEFAULT_MODEL: &str = "msvconv-general-hist.safetensors";
 

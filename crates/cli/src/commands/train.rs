@@ -130,21 +130,25 @@ pub struct TrainArgs {
     pub(crate) data_root: PathBuf,
 }
 
-/// Refuses `inputs` (files, or folders: every file under them that the split names) when
-/// one lies outside the split's `train` and `validation` groups, or a file the split does
-/// not name at all.
+/// Refuses a training run's inputs against the split: `scans` (files, or folders: every
+/// file under them that the split names) outside its `train` and `validation` groups (a run
+/// validates on the latter), and `meshes` outside `train` (simulated scenes are trained on
+/// whole, never held back), or a file the split does not name at all.
 ///
 /// # Errors
 /// Naming the first such input and its group.
 pub(crate) fn check_training_inputs(
     split: &Path,
     data_root: &Path,
-    inputs: &[PathBuf],
+    scans: &[PathBuf],
+    meshes: &[PathBuf],
 ) -> anyhow::Result<()> {
     let split = Split::load(split, data_root)?;
-    let allowed =
-        |g: Option<SplitGroup>| matches!(g, Some(SplitGroup::Train | SplitGroup::Validation));
-    for input in inputs {
+    let scan_groups = [SplitGroup::Train, SplitGroup::Validation];
+    let mesh_groups = [SplitGroup::Train];
+    let inputs = scans.iter().map(|p| (p, &scan_groups[..], "train and validation scans"));
+    let inputs = inputs.chain(meshes.iter().map(|p| (p, &mesh_groups[..], "train meshes")));
+    for (input, groups, reads) in inputs {
         if input.is_dir() {
             let pattern = input.join("**").join("*");
             let mut named = 0;
@@ -153,8 +157,8 @@ pub(crate) fn check_training_inputs(
                 let Some(group) = split.group_of(&file) else { continue };
                 named += 1;
                 anyhow::ensure!(
-                    allowed(Some(group)),
-                    "{} is in split {}'s `{}` group: a training run reads train and validation only",
+                    groups.contains(&group),
+                    "{} is in split {}'s `{}` group: a training run reads {reads} only",
                     file.display(),
                     split.name,
                     group.name()
@@ -169,8 +173,8 @@ pub(crate) fn check_training_inputs(
         } else {
             let group = split.group_of(input);
             anyhow::ensure!(
-                allowed(group),
-                "{} is {}: a training run reads split {}'s train and validation only",
+                group.is_some_and(|g| groups.contains(&g)),
+                "{} is {}: a training run reads split {}'s {reads} only",
                 input.display(),
                 group.map_or_else(
                     || "not in the split".to_owned(),
@@ -198,9 +202,7 @@ impl<S: PairSource> PairSource for Training<'_, S> {
 
 pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
     if let Some(split) = &args.split {
-        let inputs: Vec<PathBuf> =
-            args.scans.iter().chain(&args.simulated_meshes).cloned().collect();
-        check_training_inputs(split, &args.data_root, &inputs)?;
+        check_training_inputs(split, &args.data_root, &args.scans, &args.simulated_meshes)?;
     }
     anyhow::ensure!(
         args.grids_m.is_empty() || args.init.is_some(),

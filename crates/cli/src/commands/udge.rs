@@ -136,8 +136,7 @@ pub(crate) fn run(args: &UdgeArgs) -> anyhow::Result<ExitCode> {
                 inputs.push(PathBuf::from(arg));
             }
         }
-        inputs.extend(args.simulated_meshes.iter().cloned());
-        train::check_training_inputs(split, &args.data_root, &inputs)?;
+        train::check_training_inputs(split, &args.data_root, &inputs, &args.simulated_meshes)?;
     }
     let scans = collect_scans(&args.scans, &args.frames_dir)?;
     anyhow::ensure!(!scans.is_empty(), "no scan found in {}", args.scans.join(" "));
