@@ -43,6 +43,7 @@ for s in ${SEEDS:-0 1 2}; do
            --max-rte-m 0.005 --perturb so3 --refine $L --seed $s --out "$O/O/s$s" --quiet ;;
       O2) "$X" eval --dataset scans --root "$S2" --voxel 0.002 --tau1 0.008 --max-rre-deg 5 \
            --max-rte-m 0.005 --perturb so3 --refine $L --seed $s --out "$O/O2/s$s" --quiet ;;
+      *) echo "unknown protocol $p (V1, V2, O or O2)" >&2; exit 2 ;;
     esac
   done
 done

@@ -50,8 +50,8 @@ pub fn isometry_from_matrix(m: &Matrix4<f64>) -> Result<Isometry3<f64>> {
         return Err(invalid("rotation block has no singular value decomposition"));
     };
     // The nearest rotation U Vᵀ, in closed form at every angle. (nalgebra's iterative
-    // `Rotation3::from_matrix` starts at the identity and stalls near a half turn, which
-    // read a 180° pose several degrees off.)
+    // `Rotation3::from_matrix` starts at the identity, where the correction toward an exact
+    // half turn is zero: it read such a pose as the identity.)
     let nearest = Rotation3::from_matrix_unchecked(u * v_t);
     let rotation = UnitQuaternion::from_rotation_matrix(&nearest);
     let t = m.fixed_view::<3, 1>(0, 3);
