@@ -39,10 +39,10 @@ for s in ${SEEDS:-0 1 2}; do
     case $p in
       V1) "$X" eval $V --perturb so3 --perturb thin:0.5 --perturb noise:0.005 $L --seed $s --out "$O/V1/s$s" --quiet ;;
       V2) "$X" eval $V --perturb so3 --perturb bands:2 --perturb noise:0.005 $L --seed $s --out "$O/V2/s$s" --quiet ;;
-      O) "$X" eval --dataset scans --root "$S" --voxel 0.002 --tau1 0.008 --max-rre-deg 5 \
-           --max-rte-m 0.005 --perturb so3 --refine $L --seed $s --out "$O/O/s$s" --quiet ;;
-      O2) "$X" eval --dataset scans --root "$S2" --voxel 0.002 --tau1 0.008 --max-rre-deg 5 \
-           --max-rte-m 0.005 --perturb so3 --refine $L --seed $s --out "$O/O2/s$s" --quiet ;;
+      O | O2)
+        if [ "$p" = O ]; then R=$S; else R=$S2; fi
+        "$X" eval --dataset scans --root "$R" --voxel 0.002 --tau1 0.008 --max-rre-deg 5 \
+          --max-rte-m 0.005 --perturb so3 --refine $L --seed $s --out "$O/$p/s$s" --quiet ;;
       *) echo "unknown protocol $p (V1, V2, O or O2)" >&2; exit 2 ;;
     esac
   done

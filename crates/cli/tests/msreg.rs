@@ -310,17 +310,18 @@ fn scale_correction_writes_a_model_that_records_its_scale() {
         ["scale-correction", "--model", shipped, "--scale", "0.5", "--out", "half.safetensors"];
     let o = msreg(&dir, &args, &[]);
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
-    let scale_of = |model: &str| -> f64 {
+    let notes_of = |model: &str| -> serde_json::Value {
         let o = msreg(&dir, &["model-info", "--model", model, "--json"], &[]);
         let info: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-        let scale = info["provenance"]["notes"]["correction_scale"].as_str().unwrap_or("");
-        scale.parse().unwrap_or_else(|_| panic!("{model}: no correction_scale in {info}"))
+        info["provenance"]["notes"].clone()
     };
+    let scale = |notes: &serde_json::Value| -> f64 {
+        let s = notes["correction_scale"].as_str().unwrap_or("");
+        s.parse().unwrap_or_else(|_| panic!("no correction_scale in {notes}"))
+    };
+    let notes = notes_of("half.safetensors");
     // The shipped file is scaled already: scales compose.
-    assert_eq!(scale_of("half.safetensors"), scale_of(shipped) * 0.5);
-    let o = msreg(&dir, &["model-info", "--model", "half.safetensors", "--json"], &[]);
-    let info: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let notes = &info["provenance"]["notes"];
+    assert_eq!(scale(&notes), scale(&notes_of(shipped)) * 0.5);
     assert_eq!(notes["scaled_from"], shipped);
     let o = msreg(
         &dir,

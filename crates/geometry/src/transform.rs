@@ -98,7 +98,7 @@ mod tests {
     #[test]
     fn half_turns_and_printed_matrices_round_trip() {
         // A half turn is where an iterative polar decomposition started at the identity
-        // stalls: the turntable views at 180° and the Stanford bunny's bun180 pose.
+        // stalls (simulate-scans' 90° view is one), and printing rounds the matrix.
         let axes = [Vector3::x(), Vector3::y(), Vector3::z(), Vector3::new(1.0, -2.0, 0.5)];
         for axis in axes {
             for angle_deg in [90.0, 150.0, 179.0, 180.0] {
