@@ -10,13 +10,15 @@
 #   EXTRA="--knn 1" bench/eval/overlap-validation.sh ...: extra eval flags
 #   DESC="--descriptor msvconv" bench/eval/overlap-validation.sh ...: another descriptor
 #   SEEDS="0 1 2 3 4" bench/eval/overlap-validation.sh ...: other seeds (default 0 1 2)
+#   FRAMES=10 bench/eval/overlap-validation.sh ...: each view fuses 10 depth frames along a
+#     0.5 m camera path, as a 3DMatch fragment does (rooms in target/val-rooms-f10)
 set -eu
 X=$1; O=$2; shift 2
 E=${*:-ransac sc2 mac}
 D=../shared/data
-R=target/val-rooms
+R=target/val-rooms${FRAMES:+-f$FRAMES}
 G="simulate-rooms --out $R --rooms 16 --min-overlap 0.6 --meshes \
-$D/meshes/misc/dragon_vrip_res3.ply.gz $D/meshes/misc/dragon_vrip_res4.ply.gz"
+$D/meshes/misc/dragon_vrip_res3.ply.gz $D/meshes/misc/dragon_vrip_res4.ply.gz${FRAMES:+ --frames $FRAMES}"
 # The rooms are made once; a folder made by other arguments is made again.
 if [ "$(cat "$R/generated-by.txt" 2>/dev/null)" != "$G" ]; then
   rm -rf "$R"

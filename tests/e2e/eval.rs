@@ -384,6 +384,51 @@ fn verified_hypotheses_are_scored_against_the_ground_truth() {
 }
 
 #[test]
+fn free_space_verification_chooses_by_the_sensors_and_records_their_counts() {
+    let root = std::env::temp_dir().join(format!("msreg-e2e-free-space-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let scene = root.join("rooms");
+    write_fixture(&scene);
+    let config_in = |dir: &str, free_space: bool| {
+        let mut c =
+            EvalConfig::paper(Dataset::ThreeDMatch, &scene, EstimatorKind::Sc2, &root.join(dir));
+        c.normals_towards = msreg::NormalsTowards::Origin;
+        c.refine = true;
+        c.verify = Some(5);
+        c.free_space = free_space;
+        c
+    };
+    assert_ne!(config_in("a", true).fingerprint(), config_in("a", false).fingerprint());
+    let by_fitness = run(&config_in("fitness", false)).unwrap();
+    assert!(
+        by_fitness.results.iter().flat_map(|r| &r.verified).all(|c| c.free_space_seen.is_none())
+    );
+    let report = run(&config_in("free-space", true)).unwrap();
+    assert_eq!(report.results.len(), 2, "{:?}", report.failed);
+    let fraction = |c: &msreg_bench::report::VerifiedCandidate| {
+        c.in_free_space.unwrap() as f64 / c.free_space_seen.unwrap().max(1) as f64
+    };
+    for r in &report.results {
+        assert!(!r.verified.is_empty());
+        for c in &r.verified {
+            // 3DMatch fragments are in their sensors' frames: every candidate is checked.
+            assert!(c.free_space_seen.unwrap() > 0, "{c:?}");
+            assert!(c.in_free_space.unwrap() <= c.free_space_seen.unwrap(), "{c:?}");
+        }
+        let chosen = r.verified.iter().find(|c| c.chosen).unwrap();
+        let admitted: Vec<_> = r.verified.iter().filter(|c| fraction(c) <= 0.05).collect();
+        if admitted.is_empty() {
+            let lowest = r.verified.iter().map(fraction).fold(f64::INFINITY, f64::min);
+            assert_eq!(fraction(chosen), lowest);
+        } else {
+            let most = admitted.iter().map(|c| c.matches_within_voxel).max().unwrap();
+            assert!(fraction(chosen) <= 0.05 && chosen.matches_within_voxel == most, "{r:?}");
+        }
+    }
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
 fn eval_runs_sc2_with_the_overrides_given_and_keys_resume_on_them() {
     let root = std::env::temp_dir().join(format!("msreg-e2e-sc2-flags-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);

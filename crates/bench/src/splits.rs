@@ -239,6 +239,7 @@ mod tests {
             source: CloudSource::File(path.to_path_buf()),
             t_applied: None,
             edits: Vec::new(),
+            sensor_in_file: None,
         }
     }
 

@@ -175,6 +175,19 @@ fn register_knn_gives_the_estimator_more_matches_than_the_mutual_test() {
 }
 
 #[test]
+fn register_verifies_by_free_space_with_sensors_at_the_origin() {
+    let dir = scratch("free-space");
+    write_pair(&dir);
+    let mut args = vec!["register", "src.ply", "tgt.ply", "--voxel", "0.025", "--json"];
+    args.extend_from_slice(&["--estimator", "sc2", "--verify", "3", "--sensors-at-origin"]);
+    let o = msreg(&dir, &args, &[]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["valid"], serde_json::Value::Bool(true), "{v}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn room_objects_and_the_laser_need_simulated_rooms() {
     let dir = scratch("laser-without-rooms");
     write_pair(&dir);

@@ -28,6 +28,7 @@ pub mod ports;
 pub mod raycast;
 pub mod synthetic;
 pub mod transform;
+pub mod visibility;
 pub mod voxel;
 
 pub use cloud::PointCloud;

@@ -6,6 +6,7 @@ use msreg_robust::IcpConfig;
 use nalgebra::Point3;
 
 use crate::Result;
+use crate::free_space::FreeSpaceConfig;
 
 /// Which way estimated normals point (PCA leaves the sign open, and FPFH depends on it).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
@@ -97,10 +98,17 @@ pub struct PipelineConfig {
     /// Whether to run ICP after RANSAC.
     pub refine: bool,
     /// Verify this many of the estimator's hypotheses on the dense clouds: each is refined
-    /// by ICP and the one with the highest fitness wins (`None`: the estimator's best, as it
-    /// ranks them). Needs `refine`; only estimators that rank several hypotheses (SC²-PCR)
-    /// offer more than one.
+    /// by ICP, and the sensors' free space decides where a viewpoint is known
+    /// ([`crate::free_space`]), the highest fitness otherwise (`None`: the estimator's best,
+    /// as it ranks them). Needs `refine`; only estimators that rank several hypotheses
+    /// (SC²-PCR, MAC) offer more than one.
     pub verify_hypotheses: Option<usize>,
+    /// Each cloud is in its sensor's frame (depth frames, fused fragments in their first
+    /// camera's, range scans): [`crate::prepare`] then records the origin as its
+    /// [`crate::Prepared::viewpoint`], and verification reads the sensors' free space.
+    pub sensors_at_origin: bool,
+    /// The free-space test of verification ([`crate::free_space`]).
+    pub free_space: FreeSpaceConfig,
     /// ICP correspondence distance, in base voxels.
     pub icp_distance_voxels: f32,
     /// Seed of every random choice (matcher subsets, RANSAC samples).
@@ -126,6 +134,8 @@ impl PipelineConfig {
             knn: None,
             refine: true,
             verify_hypotheses: None,
+            sensors_at_origin: false,
+            free_space: FreeSpaceConfig::default(),
             icp_distance_voxels: 2.0,
             seed,
         }

@@ -33,6 +33,7 @@ mod config;
 mod descriptor;
 mod error;
 pub mod estimator;
+pub mod free_space;
 pub mod pipeline;
 mod registration;
 
@@ -42,8 +43,8 @@ pub use descriptor::{AnyDescriptor, DescriptorChoice, DescriptorError, Descripto
 pub use error::{Error, Result};
 pub use estimator::{AnyEstimator, EstimatorKind};
 pub use pipeline::{
-    AnyMatcher, ClassicalPipeline, ConfigurablePipeline, Estimated, Evaluation, Outcome, Pipeline,
-    Prepared, StageTimings, classical, classical_with, downsample_with_normals, evaluate,
+    AnyMatcher, Candidate, ClassicalPipeline, ConfigurablePipeline, Estimated, Evaluation, Outcome,
+    Pipeline, Prepared, StageTimings, classical, classical_with, downsample_with_normals, evaluate,
     learned_with, prepare, prepare_for, thin_for_matching,
 };
 pub use registration::{Registered, Registration, RegistrationBuilder};

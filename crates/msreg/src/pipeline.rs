@@ -14,14 +14,16 @@ use msreg_geometry::ports::{
     DescriptorExtractor, Estimate, FeatureMatcher, Refinement, Refiner, RobustEstimator,
 };
 use msreg_geometry::transform::{rotation_error_deg, translation_error_m};
+use msreg_geometry::visibility::FreeSpaceCount;
 use msreg_geometry::voxel::{VoxelMode, voxelize};
 use msreg_geometry::{Correspondence, Descriptors, MatchedPoints, PointCloud};
 use msreg_model::MsSvConvExtractor;
 use msreg_robust::{Icp, Ransac};
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Point3};
 
 use crate::Result;
 use crate::estimator::ransac_config;
+use crate::free_space::{Evidence, FreeSpaceCheck, choose, matches_within};
 use crate::{AnyDescriptor, AnyEstimator, DescribeAt, Error, NormalsTowards, PipelineConfig};
 
 /// Correspondences kept by the k-nearest matcher ([`PipelineConfig::knn`]): what SC²-PCR's
@@ -58,6 +60,11 @@ pub struct Prepared {
     pub coarse: Option<PointCloud>,
     /// Voxelised at the base voxel, with normals.
     pub fine: PointCloud,
+    /// Where the cloud's sensor was, in the cloud's frame, when known: verification then
+    /// sets aside hypotheses that put points where this sensor saw through
+    /// ([`crate::free_space`]). [`prepare`] puts it at the origin when
+    /// [`PipelineConfig::sensors_at_origin`] says so.
+    pub viewpoint: Option<Point3<f64>>,
 }
 
 impl Prepared {
@@ -110,7 +117,7 @@ pub struct Estimated {
     pub refine_s: f64,
     /// With verification, every hypothesis that counted as found and its refinement, in the
     /// estimator's order; empty without verification or when none counted as found.
-    pub candidates: Vec<(Estimate, Refinement)>,
+    pub candidates: Vec<Candidate>,
     /// The position of the chosen hypothesis in `candidates` (`None` when it is empty).
     pub chosen_candidate: Option<usize>,
 }
@@ -122,12 +129,26 @@ impl Estimated {
     }
 }
 
+/// One refined hypothesis of verification, with what it was judged by.
+#[derive(Debug, Clone)]
+pub struct Candidate {
+    /// The estimator's hypothesis.
+    pub estimate: Estimate,
+    /// Its refinement.
+    pub refinement: Refinement,
+    /// Putative matches within one base voxel under the refined transform.
+    pub matches_within_voxel: usize,
+    /// The base-grid points of either cloud the other's sensor saw, and of those the ones in
+    /// its free space, under the refined transform; `None` when no viewpoint is known.
+    pub free_space: Option<FreeSpaceCount>,
+}
+
 /// What verification chose, as [`Estimated`] reports it.
 struct Verified {
     estimate: Estimate,
     /// The chosen hypothesis's refinement; `None` when none counted as found.
     refinement: Option<Refinement>,
-    candidates: Vec<(Estimate, Refinement)>,
+    candidates: Vec<Candidate>,
     chosen: Option<usize>,
 }
 
@@ -213,6 +234,7 @@ pub fn prepare_for(
             2.0 * config.base_voxel_m,
             fine_towards,
         )?,
+        viewpoint: config.sensors_at_origin.then(Point3::origin),
     })
 }
 
@@ -514,9 +536,11 @@ where
 
     /// Stages 4 and 5 with verification ([`PipelineConfig::verify_hypotheses`] = `k`): the
     /// estimator's best `k` hypotheses (at least one), each that counts as found refined on
-    /// the base-grid clouds, and the one whose refinement has the highest fitness (the first
-    /// on a tie); when none counts as found, the first, invalid. With `None`, stage 4 then
-    /// stage 5.
+    /// the base-grid clouds; when a cloud's [`Prepared::viewpoint`] is known, the choice of
+    /// [`crate::free_space`] (the most matches within a voxel among those that respect the
+    /// sensors' free space), otherwise the one whose refinement has the highest fitness (the
+    /// first on a tie); when none counts as found, the first, invalid. With `None`, stage 4
+    /// then stage 5.
     ///
     /// # Errors
     /// The estimator's or refiner's, as [`Error::Stage`] (`estimate` or `refine`);
@@ -584,6 +608,8 @@ where
             hypotheses
                 .push(self.estimator.estimate(matches).map_err(|e| Error::stage("estimate", e))?);
         }
+        let free_space = FreeSpaceCheck::new(src, tgt, config)?;
+        let voxel_m = f64::from(config.base_voxel_m);
         let mut candidates = Vec::with_capacity(hypotheses.len());
         let mut fallback = None;
         for h in hypotheses {
@@ -592,21 +618,42 @@ where
                 continue;
             }
             if let Some(r) = self.refine(src, tgt, &h.t_tgt_from_src)? {
-                candidates.push((h, r));
+                candidates.push(Candidate {
+                    matches_within_voxel: matches_within(matches, &r.t_tgt_from_src, voxel_m),
+                    free_space: free_space.as_ref().map(|f| f.count(src, tgt, &r.t_tgt_from_src)),
+                    estimate: h,
+                    refinement: r,
+                });
             }
         }
-        let mut best: Option<usize> = None;
-        for (i, (_, r)) in candidates.iter().enumerate() {
-            if best.is_none_or(|b| r.fitness > candidates[b].1.fitness) {
-                best = Some(i);
+        let best = match &free_space {
+            Some(_) => {
+                let evidence: Vec<Evidence> = candidates
+                    .iter()
+                    .map(|c| Evidence {
+                        matches_within_voxel: c.matches_within_voxel,
+                        free_space: c.free_space.unwrap_or_default(),
+                    })
+                    .collect();
+                choose(&evidence, config.free_space.max_fraction)
             }
-        }
+            None => {
+                let mut best: Option<usize> = None;
+                for (i, c) in candidates.iter().enumerate() {
+                    let fitness = c.refinement.fitness;
+                    if best.is_none_or(|b| fitness > candidates[b].refinement.fitness) {
+                        best = Some(i);
+                    }
+                }
+                best
+            }
+        };
         // No hypothesis counts as found: the estimator's first (its best guess, for
         // reporting), invalid.
         let (estimate, refinement) = match (best, fallback) {
             (Some(b), _) => {
-                let (estimate, refinement) = candidates[b].clone();
-                (estimate, Some(refinement))
+                let chosen = &candidates[b];
+                (chosen.estimate.clone(), Some(chosen.refinement.clone()))
             }
             (None, Some(estimate)) => (estimate, None),
             (None, None) => (self.estimate(matches, config)?.0, None),

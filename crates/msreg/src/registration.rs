@@ -33,6 +33,7 @@ pub struct RegistrationBuilder {
     max_match_points: Option<usize>,
     knn: Option<usize>,
     verify_hypotheses: Option<usize>,
+    sensors_at_origin: bool,
     teaser: Option<TeaserEdit>,
     sc2: Option<Sc2Edit>,
     mac: Option<MacEdit>,
@@ -51,6 +52,7 @@ impl std::fmt::Debug for RegistrationBuilder {
             .field("max_match_points", &self.max_match_points)
             .field("knn", &self.knn)
             .field("verify_hypotheses", &self.verify_hypotheses)
+            .field("sensors_at_origin", &self.sensors_at_origin)
             .field("teaser", &self.teaser.as_ref().map(|_| "edited"))
             .field("sc2", &self.sc2.as_ref().map(|_| "edited"))
             .field("mac", &self.mac.as_ref().map(|_| "edited"))
@@ -115,10 +117,20 @@ impl RegistrationBuilder {
         self
     }
 
-    /// Verifies the estimator's best `k` hypotheses on the dense clouds, the highest ICP
-    /// fitness winning ([`PipelineConfig::verify_hypotheses`]; needs refinement on).
+    /// Verifies the estimator's best `k` hypotheses on the dense clouds: with known sensors
+    /// ([`RegistrationBuilder::sensors_at_origin`]) the best supported one that respects
+    /// their free space wins, otherwise the highest ICP fitness
+    /// ([`PipelineConfig::verify_hypotheses`]; needs refinement on).
     pub fn verify_hypotheses(mut self, k: usize) -> Self {
         self.verify_hypotheses = Some(k);
+        self
+    }
+
+    /// Says both clouds are in their sensors' frames ([`PipelineConfig::sensors_at_origin`]):
+    /// verification then sets aside hypotheses that put points where a sensor saw through
+    /// (default: sensors unknown).
+    pub fn sensors_at_origin(mut self, yes: bool) -> Self {
+        self.sensors_at_origin = yes;
         self
     }
 
@@ -259,6 +271,7 @@ impl Registration {
         config.max_match_points = s.max_match_points;
         config.knn = s.knn;
         config.verify_hypotheses = s.verify_hypotheses;
+        config.sensors_at_origin = s.sensors_at_origin;
         if matches!(self.descriptor, AnyDescriptor::MsSvConv(..)) {
             config.describe_at = DescribeAt::BaseGrid;
         }

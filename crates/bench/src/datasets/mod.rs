@@ -27,7 +27,7 @@ use std::path::{Path, PathBuf};
 
 use msreg_geometry::PointCloud;
 use msreg_io::read_cloud;
-use nalgebra::{Isometry3, Matrix6};
+use nalgebra::{Isometry3, Matrix6, Point3};
 
 use crate::error::{Error, Result};
 use crate::metrics::SuccessThresholds;
@@ -67,6 +67,19 @@ pub struct Fragment {
     /// (the robustness harness's perturbations, [`crate::perturb`]); empty for a dataset's
     /// own pairs.
     pub edits: Vec<PointEdit>,
+    /// Where the cloud's sensor was, in the file's frame, when the dataset says: the origin
+    /// for scans stored in their sensor's frame (3DMatch fragments in their first camera's,
+    /// depth frames, simulated scans); `None` when unknown.
+    pub sensor_in_file: Option<Point3<f64>>,
+}
+
+impl Fragment {
+    /// Where its sensor was, in the frame its points are used in ([`Fragment::sensor_in_file`]
+    /// moved by [`Fragment::t_applied`]); `None` when unknown.
+    pub fn viewpoint(&self) -> Option<Point3<f64>> {
+        let sensor = self.sensor_in_file?;
+        Some(self.t_applied.map_or(sensor, |t| t * sensor))
+    }
 }
 
 /// One registration problem with its ground truth.

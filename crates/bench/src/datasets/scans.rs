@@ -15,7 +15,7 @@
 use std::path::{Path, PathBuf};
 
 use msreg_io::{read_named_poses, read_pose_list_csv};
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion};
 
 use super::{
     CloudSource, EvalPair, Fragment, LoadOptions, PairList, file_name, read_text, sorted_dirs,
@@ -131,6 +131,7 @@ pub fn load(root: &Path, options: &LoadOptions) -> Result<PairList> {
                     source: CloudSource::File(path.to_path_buf()),
                     t_applied: None,
                     edits: Vec::new(),
+                    sensor_in_file: Some(Point3::origin()),
                 };
                 list.pairs.push(EvalPair {
                     scene: scene.clone(),

@@ -11,6 +11,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use msreg_io::gt_log::read_gt_log;
+use nalgebra::Point3;
 
 use super::{CloudSource, EvalPair, Fragment, PairList, file_name, first_integer, sorted_files};
 use crate::error::Result;
@@ -124,6 +125,7 @@ pub fn load_scene(dir: &Path, scene: &str, layout: &Layout) -> Result<PairList> 
             source: CloudSource::File(path.clone()),
             t_applied: None,
             edits: Vec::new(),
+            sensor_in_file: Some(Point3::origin()),
         };
         list.pairs.push(EvalPair {
             scene: scene.to_owned(),

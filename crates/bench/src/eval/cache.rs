@@ -150,7 +150,8 @@ pub fn load(dir: &Path, key: &str) -> Option<CachedFragment> {
     if !r.bytes.is_empty() {
         return None;
     }
-    Some(CachedFragment { prepared: Prepared { coarse, fine }, descriptors })
+    // The viewpoint is not stored: the caller knows it from the dataset.
+    Some(CachedFragment { prepared: Prepared { coarse, fine, viewpoint: None }, descriptors })
 }
 
 #[cfg(test)]
@@ -166,7 +167,7 @@ mod tests {
                 .unwrap()
         };
         let fragment = CachedFragment {
-            prepared: Prepared { coarse: Some(cloud(3)), fine: cloud(5) },
+            prepared: Prepared { coarse: Some(cloud(3)), fine: cloud(5), viewpoint: None },
             descriptors: Descriptors::new(2, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]).unwrap(),
         };
         store(&dir, "key a", &fragment).unwrap();
@@ -176,7 +177,7 @@ mod tests {
         assert_eq!(back.descriptors, fragment.descriptors);
         // A base-grid descriptor's entry: no FPFH grid, one descriptor per fine point.
         let learned = CachedFragment {
-            prepared: Prepared { coarse: None, fine: cloud(5) },
+            prepared: Prepared { coarse: None, fine: cloud(5), viewpoint: None },
             descriptors: Descriptors::new(1, vec![0.5; 5]).unwrap(),
         };
         store(&dir, "key c", &learned).unwrap();

@@ -42,6 +42,7 @@ use rayon::prelude::*;
 
 use cache::CachedFragment;
 use msreg::estimator::{MacOverrides, Sc2Overrides, teaser_config};
+use msreg::free_space::matches_within;
 use msreg::pipeline::configured;
 use msreg::{
     AnyDescriptor, AnyEstimator, ConfigurablePipeline, DescribeAt, DescriptorChoice, EstimatorKind,
@@ -84,6 +85,10 @@ pub struct EvalConfig {
     /// Verify this many of the estimator's hypotheses on the dense clouds, the best ICP
     /// fitness winning ([`msreg::PipelineConfig::verify_hypotheses`]; needs `refine`).
     pub verify: Option<usize>,
+    /// Give verification the sensor positions the dataset knows
+    /// ([`crate::datasets::Fragment::viewpoint`]), so that it chooses by free space
+    /// ([`msreg::free_space`]) instead of fitness.
+    pub free_space: bool,
     /// TEASER's noise bound, metres; `None`: 0.1 m scaled by `base voxel / 0.025`.
     pub noise_bound_m: Option<f64>,
     /// Changes to SC²-PCR's defaults at each pair's voxel (none by default).
@@ -134,6 +139,7 @@ impl EvalConfig {
             refine: false,
             knn: None,
             verify: None,
+            free_space: false,
             noise_bound_m: None,
             sc2: Sc2Overrides::default(),
             mac: MacOverrides::default(),
@@ -153,7 +159,7 @@ impl EvalConfig {
         format!(
             "dataset={} descriptor={} model={:?} model_fnv64={:?} estimator={} voxel={:?} \
              points={} tau1={} rot<{} trans<{} normals={:?} refine={} noise_bound={:?} seed={} \
-             perturb={} knn={:?}{}{}{}",
+             perturb={} knn={:?}{}{}{}{}",
             self.dataset.name(),
             self.descriptor.name(),
             self.descriptor.model().and_then(Path::file_name),
@@ -174,6 +180,7 @@ impl EvalConfig {
             self.knn,
             // Absent when unset, so that earlier runs' results still resume.
             self.verify.map(|k| format!(" verify={k}")).unwrap_or_default(),
+            if self.free_space { " free_space" } else { "" },
             if self.sc2.is_empty() { String::new() } else { format!(" sc2={:?}", self.sc2) },
             if self.mac.is_empty() { String::new() } else { format!(" mac={:?}", self.mac) },
         )
@@ -658,7 +665,10 @@ fn describe(
     pipeline: &ConfigurablePipeline,
 ) -> crate::Result<Described> {
     let key = cache_key(config, fragment, p, &pipeline.extractor);
-    if let Some(hit) = cache::load(&config.cache_dir, &key) {
+    // The viewpoint is the dataset's word, not a product of preparation: set on either path.
+    let viewpoint = if config.free_space { fragment.viewpoint() } else { None };
+    if let Some(mut hit) = cache::load(&config.cache_dir, &key) {
+        hit.prepared.viewpoint = viewpoint;
         return Ok(Described {
             fragment: hit,
             load_s: 0.0,
@@ -672,9 +682,10 @@ fn describe(
         .with_context(|| format!("fragment {}", fragment.source.path().display()))?;
     let load_s = clock.elapsed().as_secs_f64();
     let clock = Instant::now();
-    let prepared = pipeline
+    let mut prepared = pipeline
         .prepare(&cloud, p)
         .with_context(|| format!("preparing fragment {}", fragment.id))?;
+    prepared.viewpoint = viewpoint;
     let preprocess_s = clock.elapsed().as_secs_f64();
     let clock = Instant::now();
     let descriptors = pipeline.describe(&prepared, p)?;
@@ -776,7 +787,11 @@ pub fn evaluate_pair(
         fmr_inliers: stats.inliers,
         inlier_ratio: stats.inlier_ratio,
         n_correspondences: matches.len(),
-        n_correspondence_inliers: Some(within_m(&matches, &pair.t_tgt_from_src, config.tau1_m)),
+        n_correspondence_inliers: Some(matches_within(
+            &matches,
+            &pair.t_tgt_from_src,
+            config.tau1_m,
+        )),
         n_inliers: found.n_inliers,
         valid: found.valid,
         t_tgt_from_src: matrix_rows(&t_est),
@@ -800,21 +815,9 @@ struct Found {
     estimate_s: f64,
     refine_s: f64,
     /// Verification's refined hypotheses, in the estimator's order.
-    candidates: Vec<(msreg_geometry::ports::Estimate, msreg_geometry::ports::Refinement)>,
+    candidates: Vec<msreg::Candidate>,
     /// The chosen one's position in `candidates`.
     chosen_candidate: Option<usize>,
-}
-
-/// Correspondences of `matches` that `t_tgt_from_src` brings closer than `distance_m` (strictly,
-/// as FMR's τ1 test).
-fn within_m(
-    matches: &msreg_geometry::MatchedPoints,
-    t_tgt_from_src: &Isometry3<f64>,
-    distance_m: f64,
-) -> usize {
-    let d2 = distance_m * distance_m;
-    let src = matches.src().iter();
-    src.zip(matches.tgt()).filter(|(s, t)| (t_tgt_from_src * *s - *t).norm_squared() < d2).count()
 }
 
 /// `found`'s refined hypotheses against the pair's ground truth.
@@ -830,12 +833,13 @@ fn verified_candidates(
         .candidates
         .iter()
         .enumerate()
-        .map(|(i, (h, r))| {
+        .map(|(i, c)| {
+            let (h, r) = (&c.estimate, &c.refinement);
             let errors =
                 registration_errors(&r.t_tgt_from_src, &pair.t_tgt_from_src, &config.thresholds);
             VerifiedCandidate {
-                matches_within_voxel: within_m(matches, &r.t_tgt_from_src, voxel_m),
-                matches_within_2_voxels: within_m(matches, &r.t_tgt_from_src, 2.0 * voxel_m),
+                matches_within_voxel: c.matches_within_voxel,
+                matches_within_2_voxels: matches_within(matches, &r.t_tgt_from_src, 2.0 * voxel_m),
                 n_inliers: h.inliers.len(),
                 fitness: r.fitness,
                 inlier_rmse_m: r.inlier_rmse_m,
@@ -843,6 +847,8 @@ fn verified_candidates(
                 rte_m: errors.rte_m,
                 success: errors.success,
                 chosen: found.chosen_candidate == Some(i),
+                free_space_seen: c.free_space.map(|f| f.seen),
+                in_free_space: c.free_space.map(|f| f.in_free_space),
             }
         })
         .collect()

@@ -95,4 +95,12 @@ pub struct VerifiedCandidate {
     pub matches_within_2_voxels: usize,
     /// Whether the verifier chose it.
     pub chosen: bool,
+    /// Base-grid points of either cloud, under the refined transform, on directions the
+    /// other's sensor recorded ([`msreg::Candidate::free_space`]); absent where no sensor is
+    /// known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub free_space_seen: Option<usize>,
+    /// Of those, the points in the space that sensor saw through.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub in_free_space: Option<usize>,
 }

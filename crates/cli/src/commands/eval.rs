@@ -73,10 +73,16 @@ pub struct EvalArgs {
     #[arg(long, value_name = "K")]
     knn: Option<usize>,
     /// Verify the estimator's best K hypotheses on the dense clouds: each refined by ICP, the
-    /// highest fitness wins (needs --refine; SC²-PCR offers its seeds' hypotheses, the
-    /// others one).
+    /// highest fitness wins, or with `--free-space` the sensors' free space decides (needs
+    /// --refine; SC²-PCR and MAC offer several hypotheses, the others one).
     #[arg(long, value_name = "K", requires = "refine", value_parser = clap::value_parser!(u16).range(1..))]
     verify: Option<u16>,
+    /// With `--verify`: give verification the sensor positions the dataset knows (3DMatch
+    /// fragments, depth frames and posed scans in their sensors' frames; a pair list's
+    /// `sensors=`), so that the best supported hypothesis that puts at most 5 % of the points
+    /// where a sensor saw empty space wins.
+    #[arg(long, requires = "verify")]
+    free_space: bool,
     /// TEASER noise bound, metres (default: 0.1 scaled by voxel / 0.025).
     #[arg(long)]
     noise_bound: Option<f64>,
@@ -215,6 +221,7 @@ fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
     c.refine = args.refine;
     c.knn = args.knn;
     c.verify = args.verify.map(usize::from);
+    c.free_space = args.free_space;
     c.noise_bound_m = args.noise_bound;
     c.sc2 = args.sc2.overrides();
     c.mac = args.mac.overrides();
@@ -246,6 +253,7 @@ fn method_label(c: &EvalConfig) -> String {
     let icp = if c.refine { "-icp" } else { "" };
     let knn = c.knn.map(|k| format!("-knn{k}")).unwrap_or_default();
     let verify = c.verify.map(|k| format!("-verify{k}")).unwrap_or_default();
+    let verify = if c.free_space { format!("{verify}-fs") } else { verify };
     format!("{}{knn}-{}{verify}{icp}", c.descriptor.label(), c.estimator.name())
 }
 

@@ -83,10 +83,16 @@ pub struct RegisterArgs {
     /// at low overlap.
     #[arg(long, value_name = "K")]
     knn: Option<usize>,
-    /// Verify the estimator's best K hypotheses on the dense clouds: each refined by ICP, the
-    /// highest fitness wins (SC²-PCR offers its seeds' hypotheses, the others one).
+    /// Verify the estimator's best K hypotheses on the dense clouds: each refined by ICP;
+    /// with `--sensors-at-origin` the best supported one that respects the sensors' free
+    /// space wins, otherwise the highest fitness (SC²-PCR and MAC offer several hypotheses,
+    /// the others one).
     #[arg(long, value_name = "K", value_parser = clap::value_parser!(u16).range(1..))]
     verify: Option<u16>,
+    /// Both files are in their sensors' frames (a depth frame, a fused fragment in its
+    /// first camera's, a range scan): `--verify` then reads what each sensor saw through.
+    #[arg(long)]
+    sensors_at_origin: bool,
     /// Print exactly one JSON object on stdout (and no log).
     #[arg(long)]
     pub(crate) json: bool,
@@ -288,7 +294,7 @@ pub(crate) fn builder(args: &RegisterArgs) -> msreg::RegistrationBuilder {
     if let Some(k) = args.verify {
         builder = builder.verify_hypotheses(usize::from(k));
     }
-    builder
+    builder.sensors_at_origin(args.sensors_at_origin)
 }
 
 fn print_human(src: &Path, tgt: &Path, report: &serde_json::Value) {

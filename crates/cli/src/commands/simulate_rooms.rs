@@ -39,6 +39,13 @@ pub struct SimulateRoomsArgs {
     /// Seed of the viewpoints and the range noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Depth frames fused into each view along a short camera path, as a 3DMatch fragment
+    /// fuses a moving camera's frames (in the first frame's frame); 1: single frames.
+    #[arg(long, default_value_t = 1)]
+    frames: usize,
+    /// The camera path of `--frames`, first frame to last, metres.
+    #[arg(long, default_value_t = 0.5)]
+    frame_path_m: f64,
 }
 
 pub(crate) fn run(args: &SimulateRoomsArgs) -> anyhow::Result<ExitCode> {
@@ -53,6 +60,8 @@ pub(crate) fn run(args: &SimulateRoomsArgs) -> anyhow::Result<ExitCode> {
         meshes: load_meshes(&args.meshes)?,
         // Close views overlap more: 50 draws find a pair above a demanding minimum.
         max_attempts: 50,
+        frames_per_view: args.frames,
+        frame_path_m: args.frame_path_m,
         ..SimulatedOptions::kinect(args.rooms, args.room_seed)
     };
     let source = SimulatedScans::new(config, options)?;

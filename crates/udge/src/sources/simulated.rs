@@ -11,12 +11,12 @@
 
 use std::sync::Arc;
 
-use msreg_geometry::Correspondence;
 use msreg_geometry::ports::{PairSource, TrainingPair};
 use msreg_geometry::raycast::MeshBvh;
 use msreg_geometry::synthetic::{
     DepthCamera, IndoorScene, LaserScanner, ObjectScene, ScanPair, Scene, look_at, random_rotation,
 };
+use msreg_geometry::{Correspondence, PointCloud};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng as _;
 use rand_chacha::ChaCha8Rng;
@@ -67,6 +67,15 @@ pub struct SimulatedOptions {
     pub max_baseline_m: f64,
     /// Views drawn per pair before a pair that overlaps too little is an error.
     pub max_attempts: usize,
+    /// Depth frames fused into each camera view (1: a single frame). A 3DMatch fragment
+    /// fuses 50 frames of a moving hand-held camera in its first camera's frame, so parts
+    /// of it were seen from elsewhere than its origin: what free-space reasoning about a
+    /// fragment must tolerate.
+    pub frames_per_view: usize,
+    /// With several frames per view, the path the camera moves along from the first frame
+    /// to the last, metres (sideways and vertically, turning 15° per metre about the
+    /// camera's y axis).
+    pub frame_path_m: f64,
 }
 
 impl SimulatedOptions {
@@ -86,6 +95,8 @@ impl SimulatedOptions {
             max_object_turn_deg: 90.0,
             max_baseline_m: 1.5,
             max_attempts: 20,
+            frames_per_view: 1,
+            frame_path_m: 0.5,
         }
     }
 }
@@ -137,6 +148,16 @@ impl SimulatedScans {
         }
         if !(options.max_baseline_m.is_finite() && options.max_baseline_m > 0.0) {
             return Err(invalid("max_baseline_m", options.max_baseline_m, "must be positive"));
+        }
+        if options.frames_per_view == 0 {
+            return Err(invalid("frames_per_view", 0, "must be at least 1"));
+        }
+        if !(options.frame_path_m.is_finite() && options.frame_path_m >= 0.0) {
+            return Err(invalid(
+                "frame_path_m",
+                options.frame_path_m,
+                "must be finite, not negative",
+            ));
         }
         if options.max_attempts == 0 {
             return Err(invalid("max_attempts", 0, "must be at least 1"));
@@ -327,7 +348,7 @@ impl SimulatedScans {
                 let cloud = if by_laser {
                     self.options.laser.scan(scene, t, noise_seed ^ salt)?
                 } else {
-                    self.options.camera.scan(scene, t, noise_seed ^ salt)?
+                    self.fused_camera_scan(scene, t, noise_seed ^ salt)?
                 };
                 let cloud = TrackedCloud::new(cloud)?;
                 let gridded = match grid {
@@ -360,6 +381,41 @@ impl SimulatedScans {
             overlap: best_overlap,
             min: self.config.min_overlap_ratio,
         })
+    }
+}
+
+impl SimulatedScans {
+    /// The camera's view from `t_world_from_camera`, in that camera's frame: one frame, or
+    /// [`SimulatedOptions::frames_per_view`] frames along the camera's path fused (each in
+    /// view of the first frame's pose, a frame that sees nothing skipped).
+    fn fused_camera_scan(
+        &self,
+        scene: &impl Scene,
+        t_world_from_camera: &Isometry3<f64>,
+        noise_seed: u64,
+    ) -> msreg_geometry::Result<PointCloud> {
+        let frames = self.options.frames_per_view;
+        let first = self.options.camera.scan(scene, t_world_from_camera, noise_seed)?;
+        if frames == 1 {
+            return Ok(first);
+        }
+        let mut positions = first.positions().to_vec();
+        for k in 1..frames {
+            let along_m = self.options.frame_path_m * k as f64 / (frames - 1) as f64;
+            // Sideways and vertically at 2 : 1 (a hand-held sweep), turning as it goes.
+            let step = Vector3::new(2.0, 1.0, 0.0).normalize() * along_m;
+            let turn =
+                UnitQuaternion::from_axis_angle(&Vector3::y_axis(), (15f64 * along_m).to_radians());
+            let t_first_from_frame = Isometry3::from_parts(step.into(), turn);
+            let t_world_from_frame = t_world_from_camera * t_first_from_frame;
+            // A frame that sees nothing in range adds nothing.
+            if let Ok(frame) =
+                self.options.camera.scan(scene, &t_world_from_frame, noise_seed ^ k as u64)
+            {
+                positions.extend(frame.transformed(&t_first_from_frame).positions());
+            }
+        }
+        Ok(PointCloud::new(positions))
     }
 }
 
@@ -571,6 +627,27 @@ mod tests {
         assert_eq!(again.src.positions(), pair.src.positions());
         assert_eq!(again.t_tgt_from_src, pair.t_tgt_from_src);
         assert_ne!(source.scans(1, 5).unwrap().t_tgt_from_src, pair.t_tgt_from_src);
+    }
+
+    #[test]
+    fn fused_views_add_the_moving_cameras_frames_in_the_first_frames_frame() {
+        let single = SimulatedScans::new(rigid_config(), small_camera(2)).unwrap();
+        let fused_options = SimulatedOptions { frames_per_view: 4, ..small_camera(2) };
+        let fused = SimulatedScans::new(rigid_config(), fused_options).unwrap();
+        let (one, four) = (single.scans(1, 4).unwrap(), fused.scans(1, 4).unwrap());
+        assert!(four.src.len() > 2 * one.src.len(), "{} vs {}", four.src.len(), one.src.len());
+        // The later frames lie on the surfaces the pose relates: as many of the fused source's
+        // points have a target point near them under the pose as of the single frame's.
+        let max_m = single.config.max_dist_overlap_m;
+        let overlap = |p: &ScanPair| {
+            let found = aligned_positives(&p.src, &p.tgt, &p.t_tgt_from_src, max_m).unwrap();
+            found.len() as f64 / p.src.len() as f64
+        };
+        assert!(overlap(&four) > single.config.min_overlap_ratio, "{}", overlap(&four));
+        let bad = SimulatedOptions { frames_per_view: 0, ..small_camera(1) };
+        assert!(SimulatedScans::new(rigid_config(), bad).is_err());
+        let bad = SimulatedOptions { frame_path_m: f64::NAN, ..small_camera(1) };
+        assert!(SimulatedScans::new(rigid_config(), bad).is_err());
     }
 
     #[test]

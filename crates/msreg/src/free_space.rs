@@ -1,0 +1,193 @@
+//! Choosing among refined hypotheses by free space (issue #22's low-overlap verifier).
+//!
+//! At 10–20 % overlap a wrong motion often has more support among the matches than the true
+//! one (a room turned by a half turn, a slide along a wall): no score of the matches or of
+//! the clouds' nearness separates them. What does is what each sensor saw through. Under
+//! the true motion, one scan's points rarely lie in the space the other's sensor saw empty;
+//! under a wrong one, many do. So a hypothesis whose points fall in the other sensor's free
+//! space beyond a small fraction is set aside, and among the rest the one that brings the
+//! most matches within a base voxel wins (`choose`). This needs each cloud's sensor
+//! position ([`crate::Prepared::viewpoint`]); without either, verification keeps its
+//! fitness rule.
+//!
+//! Measured (docs/RESULTS.md, "Low overlap"): on simulated single-view rooms it registers
+//! 1.6× RANSAC at 10–20 % overlap; on the real held-out pairs fewer than RANSAC, because
+//! their true motions put up to a third of the checked points in free space (fused
+//! fragments seen from many camera positions, range noise, mixed pixels), above the 5 %
+//! threshold. It is an option, not a default.
+
+use msreg_geometry::MatchedPoints;
+use msreg_geometry::visibility::{FreeSpaceCount, RangeImage};
+use nalgebra::Isometry3;
+
+use crate::{PipelineConfig, Prepared, Result};
+
+/// The free-space test's settings, in the units of the base voxel where lengths are
+/// concerned.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FreeSpaceConfig {
+    /// Range-image pixel at a cube face's centre, degrees.
+    pub pixel_deg: f64,
+    /// A point is in free space when nearer its sensor than the recorded surface by more
+    /// than this many base voxels (range noise, refinement error).
+    pub margin_voxels: f64,
+    /// Hypotheses with more than this fraction of the checked points in free space are set
+    /// aside.
+    pub max_fraction: f64,
+}
+
+impl Default for FreeSpaceConfig {
+    /// The settings chosen on issue #22's simulated validation protocol (docs/RESULTS.md;
+    /// held out, the 5 % threshold sets real pairs' true motions aside).
+    fn default() -> Self {
+        Self { pixel_deg: 1.0, margin_voxels: 3.0, max_fraction: 0.05 }
+    }
+}
+
+/// Both clouds' range images, for the sensors that are known.
+pub(crate) struct FreeSpaceCheck {
+    src_image: Option<RangeImage>,
+    tgt_image: Option<RangeImage>,
+    margin_m: f64,
+}
+
+impl FreeSpaceCheck {
+    /// The range images of the base-grid clouds from their viewpoints; `None` when neither
+    /// viewpoint is known.
+    ///
+    /// # Errors
+    /// [`crate::Error::Config`] for settings out of range; the range image's errors.
+    pub(crate) fn new(
+        src: &Prepared,
+        tgt: &Prepared,
+        config: &PipelineConfig,
+    ) -> Result<Option<Self>> {
+        let settings = config.free_space;
+        if !(settings.margin_voxels >= 0.0 && settings.margin_voxels.is_finite()) {
+            return Err(crate::Error::Config(format!(
+                "the free-space margin must be finite and not negative, got {} voxels",
+                settings.margin_voxels
+            )));
+        }
+        if !(0.0..=1.0).contains(&settings.max_fraction) {
+            return Err(crate::Error::Config(format!(
+                "the free-space fraction must be in [0, 1], got {}",
+                settings.max_fraction
+            )));
+        }
+        let pixel_rad = settings.pixel_deg.to_radians();
+        let image = |cloud: &Prepared| {
+            cloud
+                .viewpoint
+                .map(|v| RangeImage::new(cloud.fine.positions(), v, pixel_rad))
+                .transpose()
+                .map_err(|e| crate::Error::stage("verify", e))
+        };
+        let (src_image, tgt_image) = (image(src)?, image(tgt)?);
+        if src_image.is_none() && tgt_image.is_none() {
+            return Ok(None);
+        }
+        let margin_m = settings.margin_voxels * f64::from(config.base_voxel_m);
+        Ok(Some(Self { src_image, tgt_image, margin_m }))
+    }
+
+    /// The base-grid points each known sensor sees in its free space under
+    /// `t_tgt_from_src`: the source's in the target's image, the target's in the source's,
+    /// summed.
+    pub(crate) fn count(
+        &self,
+        src: &Prepared,
+        tgt: &Prepared,
+        t_tgt_from_src: &Isometry3<f64>,
+    ) -> FreeSpaceCount {
+        let mut total = FreeSpaceCount::default();
+        let mut add = |c: FreeSpaceCount| {
+            total.seen += c.seen;
+            total.in_free_space += c.in_free_space;
+            total.on_surface += c.on_surface;
+        };
+        if let Some(image) = &self.tgt_image {
+            add(image.count_in_free_space(src.fine.positions(), t_tgt_from_src, self.margin_m));
+        }
+        if let Some(image) = &self.src_image {
+            let t_src_from_tgt = t_tgt_from_src.inverse();
+            add(image.count_in_free_space(tgt.fine.positions(), &t_src_from_tgt, self.margin_m));
+        }
+        total
+    }
+}
+
+/// Matches that `t_tgt_from_src` brings closer than `distance_m` (strictly, as feature-match
+/// recall's inlier test).
+pub fn matches_within(
+    matches: &MatchedPoints,
+    t_tgt_from_src: &Isometry3<f64>,
+    distance_m: f64,
+) -> usize {
+    let d2 = distance_m * distance_m;
+    let src = matches.src().iter();
+    src.zip(matches.tgt()).filter(|(s, t)| (t_tgt_from_src * *s - *t).norm_squared() < d2).count()
+}
+
+/// What verification knows of one refined hypothesis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Evidence {
+    /// Matches within one base voxel after refinement.
+    pub(crate) matches_within_voxel: usize,
+    /// Its free-space count.
+    pub(crate) free_space: FreeSpaceCount,
+}
+
+/// The position of the chosen hypothesis: among those with at most `max_fraction` of their
+/// checked points in free space, the most matches within a voxel (the first on a tie);
+/// when none is, the lowest fraction. `None` for no hypothesis.
+pub(crate) fn choose(evidence: &[Evidence], max_fraction: f64) -> Option<usize> {
+    let admitted = |e: &Evidence| e.free_space.fraction() <= max_fraction;
+    let mut best: Option<usize> = None;
+    for (i, e) in evidence.iter().enumerate() {
+        if admitted(e)
+            && best.is_none_or(|b| e.matches_within_voxel > evidence[b].matches_within_voxel)
+        {
+            best = Some(i);
+        }
+    }
+    best.or_else(|| {
+        let mut lowest: Option<usize> = None;
+        for (i, e) in evidence.iter().enumerate() {
+            if lowest.is_none_or(|b| e.free_space.fraction() < evidence[b].free_space.fraction()) {
+                lowest = Some(i);
+            }
+        }
+        lowest
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn evidence(matches_within_voxel: usize, seen: usize, in_free_space: usize) -> Evidence {
+        Evidence {
+            matches_within_voxel,
+            free_space: FreeSpaceCount { seen, in_free_space, on_surface: 0 },
+        }
+    }
+
+    #[test]
+    fn the_best_supported_hypothesis_that_respects_free_space_wins() {
+        // The second has the most support but puts 30 % of its points in free space.
+        let e = [evidence(20, 1000, 10), evidence(40, 1000, 300), evidence(25, 1000, 40)];
+        assert_eq!(choose(&e, 0.05), Some(2));
+        // With every hypothesis admitted, support alone decides.
+        assert_eq!(choose(&e, 1.0), Some(1));
+        // A tie keeps the estimator's order.
+        assert_eq!(choose(&[evidence(5, 10, 0), evidence(5, 10, 0)], 0.05), Some(0));
+    }
+
+    #[test]
+    fn when_every_hypothesis_violates_free_space_the_least_violating_wins() {
+        let e = [evidence(40, 100, 50), evidence(10, 100, 20), evidence(30, 100, 30)];
+        assert_eq!(choose(&e, 0.05), Some(1));
+        assert_eq!(choose(&[], 0.05), None);
+    }
+}
