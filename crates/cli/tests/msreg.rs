@@ -183,7 +183,7 @@ fn register_verifies_by_free_space_with_sensors_at_the_origin() {
     let o = msreg(&dir, &args, &[]);
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert_eq!(v["valid"], serde_json::Value::Bool(true), "{v}");
+    assert_eq!(v["ok"], serde_json::Value::Bool(true), "{v}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
