@@ -10,11 +10,13 @@
 //! position ([`crate::Prepared::viewpoint`]); without either, verification keeps its
 //! fitness rule.
 //!
-//! Measured (docs/RESULTS.md, "Low overlap"): on simulated single-view rooms it registers
-//! 1.6× RANSAC at 10–20 % overlap; on the real held-out pairs fewer than RANSAC, because
-//! their true motions put up to a third of the checked points in free space (fused
-//! fragments seen from many camera positions, range noise, mixed pixels), above the 5 %
-//! threshold. It is an option, not a default.
+//! Measured (docs/RESULTS.md, "Low overlap"): on simulated single-view rooms the 5 %
+//! threshold registers 1.6× RANSAC at 10–20 % overlap; on the real held-out pairs, and on
+//! simulated rooms whose views fuse a moving camera's frames, fewer than the estimator's
+//! own first hypothesis, because true motions there put up to a third of the checked
+//! points in free space (parts of a fused fragment were seen from elsewhere than its
+//! origin; range noise; mixed pixels). [`FreeSpaceRule::Discount`] never sets a hypothesis
+//! aside. Both are options, not defaults.
 
 use msreg_geometry::MatchedPoints;
 use msreg_geometry::visibility::{FreeSpaceCount, RangeImage};
@@ -31,16 +33,38 @@ pub struct FreeSpaceConfig {
     /// A point is in free space when nearer its sensor than the recorded surface by more
     /// than this many base voxels (range noise, refinement error).
     pub margin_voxels: f64,
-    /// Hypotheses with more than this fraction of the checked points in free space are set
-    /// aside.
-    pub max_fraction: f64,
+    /// How the free-space fraction weighs against support.
+    pub rule: FreeSpaceRule,
+}
+
+/// How verification weighs a hypothesis's free-space fraction `f` (of its checked points)
+/// against its support `m` (matches within a base voxel after refinement).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FreeSpaceRule {
+    /// Hypotheses with `f` above `max_fraction` are set aside, the most `m` among the rest
+    /// wins (none left: the lowest `f`).
+    Threshold {
+        /// The largest fraction admitted, in [0, 1].
+        max_fraction: f64,
+    },
+    /// The most `m · (1 − f)^power` wins: a hypothesis is discounted, never set aside, so a
+    /// truth that some noise puts in free space still beats one that slides the clouds out of
+    /// each other's view.
+    Discount {
+        /// The discount's power, finite and not negative.
+        power: f64,
+    },
 }
 
 impl Default for FreeSpaceConfig {
     /// The settings chosen on issue #22's simulated validation protocol (docs/RESULTS.md;
     /// held out, the 5 % threshold sets real pairs' true motions aside).
     fn default() -> Self {
-        Self { pixel_deg: 1.0, margin_voxels: 3.0, max_fraction: 0.05 }
+        Self {
+            pixel_deg: 1.0,
+            margin_voxels: 3.0,
+            rule: FreeSpaceRule::Threshold { max_fraction: 0.05 },
+        }
     }
 }
 
@@ -69,11 +93,18 @@ impl FreeSpaceCheck {
                 settings.margin_voxels
             )));
         }
-        if !(0.0..=1.0).contains(&settings.max_fraction) {
-            return Err(crate::Error::Config(format!(
-                "the free-space fraction must be in [0, 1], got {}",
-                settings.max_fraction
-            )));
+        match settings.rule {
+            FreeSpaceRule::Threshold { max_fraction } if !(0.0..=1.0).contains(&max_fraction) => {
+                return Err(crate::Error::Config(format!(
+                    "the free-space fraction must be in [0, 1], got {max_fraction}"
+                )));
+            }
+            FreeSpaceRule::Discount { power } if !(power >= 0.0 && power.is_finite()) => {
+                return Err(crate::Error::Config(format!(
+                    "the free-space discount's power must be finite and not negative, got {power}"
+                )));
+            }
+            _ => {}
         }
         let pixel_rad = settings.pixel_deg.to_radians();
         let image = |cloud: &Prepared| {
@@ -138,33 +169,42 @@ pub(crate) struct Evidence {
     pub(crate) free_space: FreeSpaceCount,
 }
 
-/// The position of the chosen hypothesis: among those with at most `max_fraction` of their
-/// checked points in free space, the most matches within a voxel (the first on a tie);
-/// when none is, the lowest fraction. `None` for no hypothesis.
-pub(crate) fn choose(evidence: &[Evidence], max_fraction: f64) -> Option<usize> {
-    let admitted = |e: &Evidence| e.free_space.fraction() <= max_fraction;
-    let mut best: Option<usize> = None;
-    for (i, e) in evidence.iter().enumerate() {
-        if admitted(e)
-            && best.is_none_or(|b| e.matches_within_voxel > evidence[b].matches_within_voxel)
-        {
-            best = Some(i);
+/// The position of the hypothesis `rule` chooses (the first on a tie); `None` for no
+/// hypothesis.
+pub(crate) fn choose(evidence: &[Evidence], rule: FreeSpaceRule) -> Option<usize> {
+    let support = |e: &Evidence| e.matches_within_voxel as f64;
+    match rule {
+        FreeSpaceRule::Threshold { max_fraction } => {
+            let admitted = |e: &&Evidence| e.free_space.fraction() <= max_fraction;
+            first_max(evidence, |e| if admitted(&e) { support(e) } else { f64::NEG_INFINITY })
+                .filter(|&i| admitted(&&evidence[i]))
+                .or_else(|| first_max(evidence, |e| -e.free_space.fraction()))
+        }
+        FreeSpaceRule::Discount { power } => {
+            first_max(evidence, |e| support(e) * (1.0 - e.free_space.fraction()).powf(power))
         }
     }
-    best.or_else(|| {
-        let mut lowest: Option<usize> = None;
-        for (i, e) in evidence.iter().enumerate() {
-            if lowest.is_none_or(|b| e.free_space.fraction() < evidence[b].free_space.fraction()) {
-                lowest = Some(i);
-            }
+}
+
+/// The first position of the largest `score`.
+fn first_max(evidence: &[Evidence], score: impl Fn(&Evidence) -> f64) -> Option<usize> {
+    let mut best: Option<(usize, f64)> = None;
+    for (i, e) in evidence.iter().enumerate() {
+        let s = score(e);
+        if best.is_none_or(|(_, b)| s > b) {
+            best = Some((i, s));
         }
-        lowest
-    })
+    }
+    best.map(|(i, _)| i)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn threshold(max_fraction: f64) -> FreeSpaceRule {
+        FreeSpaceRule::Threshold { max_fraction }
+    }
 
     fn evidence(matches_within_voxel: usize, seen: usize, in_free_space: usize) -> Evidence {
         Evidence {
@@ -177,17 +217,32 @@ mod tests {
     fn the_best_supported_hypothesis_that_respects_free_space_wins() {
         // The second has the most support but puts 30 % of its points in free space.
         let e = [evidence(20, 1000, 10), evidence(40, 1000, 300), evidence(25, 1000, 40)];
-        assert_eq!(choose(&e, 0.05), Some(2));
+        assert_eq!(choose(&e, threshold(0.05)), Some(2));
         // With every hypothesis admitted, support alone decides.
-        assert_eq!(choose(&e, 1.0), Some(1));
+        assert_eq!(choose(&e, threshold(1.0)), Some(1));
         // A tie keeps the estimator's order.
-        assert_eq!(choose(&[evidence(5, 10, 0), evidence(5, 10, 0)], 0.05), Some(0));
+        assert_eq!(choose(&[evidence(5, 10, 0), evidence(5, 10, 0)], threshold(0.05)), Some(0));
     }
 
     #[test]
     fn when_every_hypothesis_violates_free_space_the_least_violating_wins() {
         let e = [evidence(40, 100, 50), evidence(10, 100, 20), evidence(30, 100, 30)];
-        assert_eq!(choose(&e, 0.05), Some(1));
-        assert_eq!(choose(&[], 0.05), None);
+        assert_eq!(choose(&e, threshold(0.05)), Some(1));
+        assert_eq!(choose(&[], threshold(0.05)), None);
+    }
+
+    #[test]
+    fn the_discount_weighs_support_against_free_space_without_setting_any_aside() {
+        // A truth with 8 % in free space and 34 matches, a slide out of view with 1 match and
+        // nothing seen, a wrong fit with 40 matches and 30 % in free space.
+        let e = [evidence(1, 0, 0), evidence(34, 1000, 80), evidence(40, 1000, 300)];
+        let discount = |power| FreeSpaceRule::Discount { power };
+        // 34 · 0.92¹⁰ = 14.8 beats 40 · 0.7¹⁰ = 1.1 and 1 · 1¹⁰.
+        assert_eq!(choose(&e, discount(10.0)), Some(1));
+        // The threshold sets the truth aside and keeps the slide.
+        assert_eq!(choose(&e, threshold(0.05)), Some(0));
+        // Power 0: support alone.
+        assert_eq!(choose(&e, discount(0.0)), Some(2));
+        assert_eq!(choose(&[], discount(10.0)), None);
     }
 }

@@ -635,7 +635,7 @@ where
                         free_space: c.free_space.unwrap_or_default(),
                     })
                     .collect();
-                choose(&evidence, config.free_space.max_fraction)
+                choose(&evidence, config.free_space.rule)
             }
             None => {
                 let mut best: Option<usize> = None;

@@ -2,6 +2,7 @@
 //! estimator loses to a right one ranked second.
 #![allow(clippy::unwrap_used, reason = "tests: a panic is a failure")]
 
+use msreg::free_space::FreeSpaceRule;
 use msreg::{PipelineConfig, classical};
 use msreg_geometry::MatchedPoints;
 use msreg_geometry::ports::{Estimate, RobustEstimator, StageInliers};
@@ -131,7 +132,7 @@ fn with_known_sensors_a_hypothesis_that_puts_points_in_free_space_loses() {
     assert!(translation_error_m(&found.t_tgt_from_src(), &truth) < 0.05);
 
     // Free space ignored (every hypothesis admitted), the better supported slide wins.
-    config.free_space.max_fraction = 1.0;
+    config.free_space.rule = FreeSpaceRule::Threshold { max_fraction: 1.0 };
     let found = pipeline.estimate_and_refine(&matches, &prepared, &prepared, &config).unwrap();
     assert_eq!(found.chosen_candidate, Some(0));
 
@@ -144,6 +145,6 @@ fn with_known_sensors_a_hypothesis_that_puts_points_in_free_space_loses() {
 
     // Settings out of range are errors.
     config.sensors_at_origin = true;
-    config.free_space.max_fraction = 1.5;
+    config.free_space.rule = FreeSpaceRule::Threshold { max_fraction: 1.5 };
     assert!(pipeline.estimate_and_refine(&matches, &prepared, &prepared, &config).is_err());
 }

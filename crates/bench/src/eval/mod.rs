@@ -89,6 +89,9 @@ pub struct EvalConfig {
     /// ([`crate::datasets::Fragment::viewpoint`]), so that it chooses by free space
     /// ([`msreg::free_space`]) instead of fitness.
     pub free_space: bool,
+    /// The free-space rule, when `free_space` (`None`: the default,
+    /// [`msreg::free_space::FreeSpaceConfig::default`]).
+    pub free_space_rule: Option<msreg::free_space::FreeSpaceRule>,
     /// TEASER's noise bound, metres; `None`: 0.1 m scaled by `base voxel / 0.025`.
     pub noise_bound_m: Option<f64>,
     /// Changes to SC²-PCR's defaults at each pair's voxel (none by default).
@@ -140,6 +143,7 @@ impl EvalConfig {
             knn: None,
             verify: None,
             free_space: false,
+            free_space_rule: None,
             noise_bound_m: None,
             sc2: Sc2Overrides::default(),
             mac: MacOverrides::default(),
@@ -180,7 +184,11 @@ impl EvalConfig {
             self.knn,
             // Absent when unset, so that earlier runs' results still resume.
             self.verify.map(|k| format!(" verify={k}")).unwrap_or_default(),
-            if self.free_space { " free_space" } else { "" },
+            match (self.free_space, self.free_space_rule) {
+                (false, _) => String::new(),
+                (true, None) => " free_space".into(),
+                (true, Some(rule)) => format!(" free_space={rule:?}"),
+            },
             if self.sc2.is_empty() { String::new() } else { format!(" sc2={:?}", self.sc2) },
             if self.mac.is_empty() { String::new() } else { format!(" mac={:?}", self.mac) },
         )
@@ -598,6 +606,9 @@ fn pipeline_config(config: &EvalConfig, base_voxel_m: f32) -> PipelineConfig {
     p.refine = config.refine;
     p.max_match_points = Some(config.num_points);
     p.knn = config.knn;
+    if let Some(rule) = config.free_space_rule {
+        p.free_space.rule = rule;
+    }
     p.verify_hypotheses = config.verify;
     // The paper's protocol: the estimator sees the FMR matches of `num_points` random points
     // of the described cloud, not one point per FPFH voxel as `register` matches.

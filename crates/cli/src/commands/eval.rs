@@ -83,6 +83,10 @@ pub struct EvalArgs {
     /// where a sensor saw empty space wins.
     #[arg(long, requires = "verify")]
     free_space: bool,
+    /// With `--free-space`: discount each hypothesis's support by (1 − its free-space
+    /// fraction)^POWER instead of setting aside those above 5 %.
+    #[arg(long, value_name = "POWER", requires = "free_space")]
+    free_space_discount: Option<f64>,
     /// TEASER noise bound, metres (default: 0.1 scaled by voxel / 0.025).
     #[arg(long)]
     noise_bound: Option<f64>,
@@ -222,6 +226,8 @@ fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
     c.knn = args.knn;
     c.verify = args.verify.map(usize::from);
     c.free_space = args.free_space;
+    c.free_space_rule =
+        args.free_space_discount.map(|power| msreg::free_space::FreeSpaceRule::Discount { power });
     c.noise_bound_m = args.noise_bound;
     c.sc2 = args.sc2.overrides();
     c.mac = args.mac.overrides();
@@ -253,7 +259,13 @@ fn method_label(c: &EvalConfig) -> String {
     let icp = if c.refine { "-icp" } else { "" };
     let knn = c.knn.map(|k| format!("-knn{k}")).unwrap_or_default();
     let verify = c.verify.map(|k| format!("-verify{k}")).unwrap_or_default();
-    let verify = if c.free_space { format!("{verify}-fs") } else { verify };
+    let verify = match (c.free_space, c.free_space_rule) {
+        (false, _) => verify,
+        (true, Some(msreg::free_space::FreeSpaceRule::Discount { power })) => {
+            format!("{verify}-fs{power}")
+        }
+        (true, _) => format!("{verify}-fs"),
+    };
     format!("{}{knn}-{}{verify}{icp}", c.descriptor.label(), c.estimator.name())
 }
 
