@@ -2,12 +2,12 @@
 //!
 //! At 10–20 % overlap a wrong motion often has more support among the matches than the true
 //! one (a room turned by a half turn, a slide along a wall): no score of the matches or of
-//! the clouds' nearness separates them. What does is what each sensor saw through. Under
+//! the clouds' nearness separates them. What may is what each sensor saw through. Under
 //! the true motion, one scan's points rarely lie in the space the other's sensor saw empty;
-//! under a wrong one, many do. So a hypothesis whose points fall in the other sensor's free
-//! space beyond a small fraction is set aside, and among the rest the one that brings the
-//! most matches within a base voxel wins (`choose`). This needs each cloud's sensor
-//! position ([`crate::Prepared::viewpoint`]); without either, verification keeps its
+//! under a wrong one, many do. So each hypothesis's support (matches within a base voxel)
+//! is weighed against the fraction of its points in the other sensor's free space, by a
+//! [`FreeSpaceRule`]: set aside beyond a threshold, or discounted. This needs each cloud's
+//! sensor position ([`crate::Prepared::viewpoint`]); without either, verification keeps its
 //! fitness rule.
 //!
 //! Measured (docs/RESULTS.md, "Low overlap"): on simulated single-view rooms the 5 %

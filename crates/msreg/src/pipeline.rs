@@ -61,7 +61,7 @@ pub struct Prepared {
     /// Voxelised at the base voxel, with normals.
     pub fine: PointCloud,
     /// Where the cloud's sensor was, in the cloud's frame, when known: verification then
-    /// sets aside hypotheses that put points where this sensor saw through
+    /// weighs how many points a hypothesis puts where this sensor saw through
     /// ([`crate::free_space`]). [`prepare`] puts it at the origin when
     /// [`PipelineConfig::sensors_at_origin`] says so.
     pub viewpoint: Option<Point3<f64>>,
@@ -536,9 +536,9 @@ where
 
     /// Stages 4 and 5 with verification ([`PipelineConfig::verify_hypotheses`] = `k`): the
     /// estimator's best `k` hypotheses (at least one), each that counts as found refined on
-    /// the base-grid clouds; when a cloud's [`Prepared::viewpoint`] is known, the choice of
-    /// [`crate::free_space`] (the most matches within a voxel among those that respect the
-    /// sensors' free space), otherwise the one whose refinement has the highest fitness (the
+    /// the base-grid clouds; when a cloud's [`Prepared::viewpoint`] is known, the one
+    /// [`crate::free_space::FreeSpaceConfig::rule`] chooses by matches within a voxel and the
+    /// sensors' free space, otherwise the one whose refinement has the highest fitness (the
     /// first on a tie); when none counts as found, the first, invalid. With `None`, stage 4
     /// then stage 5.
     ///

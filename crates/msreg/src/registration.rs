@@ -127,8 +127,8 @@ impl RegistrationBuilder {
     }
 
     /// Says both clouds are in their sensors' frames ([`PipelineConfig::sensors_at_origin`]):
-    /// verification then sets aside hypotheses that put points where a sensor saw through
-    /// (default: sensors unknown).
+    /// verification then weighs how many points each hypothesis puts where a sensor saw
+    /// through (default: sensors unknown).
     pub fn sensors_at_origin(mut self, yes: bool) -> Self {
         self.sensors_at_origin = yes;
         self
