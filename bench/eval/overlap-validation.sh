@@ -19,8 +19,9 @@ D=../shared/data
 R=target/val-rooms${FRAMES:+-f$FRAMES}
 G="simulate-rooms --out $R --rooms 16 --min-overlap 0.6 --meshes \
 $D/meshes/misc/dragon_vrip_res3.ply.gz $D/meshes/misc/dragon_vrip_res4.ply.gz${FRAMES:+ --frames $FRAMES}"
-# The rooms are made once; a folder made by other arguments is made again.
-if [ "$(cat "$R/generated-by.txt" 2>/dev/null)" != "$G" ]; then
+# The rooms are made once; a folder made by other arguments, or before the simulators
+# wrote sensors.txt (and kept fused frames' noise seeds apart), is made again.
+if [ "$(cat "$R/generated-by.txt" 2>/dev/null)" != "$G" ] || [ ! -f "$R/room-000/sensors.txt" ]; then
   rm -rf "$R"
   # shellcheck disable=SC2086
   "$X" $G > /dev/null

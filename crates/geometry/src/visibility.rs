@@ -146,9 +146,12 @@ impl RangeImage {
 
 /// The cube-map pixel of direction `ray`; `None` for a zero or non-finite ray.
 fn pixel_of(ray: &Vector3<f64>, side: usize) -> Option<usize> {
+    if !ray.iter().all(|c| c.is_finite()) {
+        return None;
+    }
     let (ax, ay, az) = (ray.x.abs(), ray.y.abs(), ray.z.abs());
     let major = ax.max(ay).max(az);
-    if !(major > 0.0 && major.is_finite()) {
+    if major <= 0.0 {
         return None;
     }
     // Faces: ±x, ±y, ±z; (u, v) the other two coordinates over the major one.
@@ -241,5 +244,9 @@ mod tests {
         assert!(RangeImage::new(&points, Point3::new(f64::NAN, 0.0, 0.0), 0.01).is_err());
         assert!(RangeImage::new(&[Point3::origin()], Point3::origin(), 0.01).is_err());
         assert!(RangeImage::new(&[], Point3::origin(), 0.01).is_err());
+        // A non-finite point is no recorded direction.
+        assert!(
+            RangeImage::new(&[Point3::new(f32::NAN, 1.0, 0.0)], Point3::origin(), 0.01).is_err()
+        );
     }
 }

@@ -28,7 +28,7 @@ use crate::{PipelineConfig, Prepared, Result};
 /// concerned.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FreeSpaceConfig {
-    /// Range-image pixel at a cube face's centre, degrees.
+    /// Range-image pixel at a cube face's centre, degrees, in [0.1, 10].
     pub pixel_deg: f64,
     /// A point is in free space when nearer its sensor than the recorded surface by more
     /// than this many base voxels (range noise, refinement error).
@@ -57,8 +57,10 @@ pub enum FreeSpaceRule {
 }
 
 impl Default for FreeSpaceConfig {
-    /// The settings chosen on issue #22's simulated validation protocol (docs/RESULTS.md;
-    /// held out, the 5 % threshold sets real pairs' true motions aside).
+    /// 1° pixels, a 3-voxel margin and the 5 % threshold: the rule chosen first, on the
+    /// single-view validation rooms. The fused-fragment rooms and the held-out pairs
+    /// preferred [`FreeSpaceRule::Discount`] with power 10 (docs/RESULTS.md, "Low overlap"),
+    /// which callers ask for; the default stays the rule the first measurements name.
     fn default() -> Self {
         Self {
             pixel_deg: 1.0,
@@ -86,6 +88,10 @@ impl FreeSpaceCheck {
         tgt: &Prepared,
         config: &PipelineConfig,
     ) -> Result<Option<Self>> {
+        // Settings are checked only where they are used: the fitness rule ignores them.
+        if src.viewpoint.is_none() && tgt.viewpoint.is_none() {
+            return Ok(None);
+        }
         let settings = config.free_space;
         if !(settings.margin_voxels >= 0.0 && settings.margin_voxels.is_finite()) {
             return Err(crate::Error::Config(format!(
@@ -106,6 +112,12 @@ impl FreeSpaceCheck {
             }
             _ => {}
         }
+        if !(0.1..=10.0).contains(&settings.pixel_deg) {
+            return Err(crate::Error::Config(format!(
+                "the range-image pixel must be in [0.1, 10] degrees, got {}",
+                settings.pixel_deg
+            )));
+        }
         let pixel_rad = settings.pixel_deg.to_radians();
         let image = |cloud: &Prepared| {
             cloud
@@ -115,9 +127,6 @@ impl FreeSpaceCheck {
                 .map_err(|e| crate::Error::stage("verify", e))
         };
         let (src_image, tgt_image) = (image(src)?, image(tgt)?);
-        if src_image.is_none() && tgt_image.is_none() {
-            return Ok(None);
-        }
         let margin_m = settings.margin_voxels * f64::from(config.base_voxel_m);
         Ok(Some(Self { src_image, tgt_image, margin_m }))
     }

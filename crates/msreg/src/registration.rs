@@ -34,6 +34,7 @@ pub struct RegistrationBuilder {
     knn: Option<usize>,
     verify_hypotheses: Option<usize>,
     sensors_at_origin: bool,
+    free_space_rule: Option<crate::free_space::FreeSpaceRule>,
     teaser: Option<TeaserEdit>,
     sc2: Option<Sc2Edit>,
     mac: Option<MacEdit>,
@@ -53,6 +54,7 @@ impl std::fmt::Debug for RegistrationBuilder {
             .field("knn", &self.knn)
             .field("verify_hypotheses", &self.verify_hypotheses)
             .field("sensors_at_origin", &self.sensors_at_origin)
+            .field("free_space_rule", &self.free_space_rule)
             .field("teaser", &self.teaser.as_ref().map(|_| "edited"))
             .field("sc2", &self.sc2.as_ref().map(|_| "edited"))
             .field("mac", &self.mac.as_ref().map(|_| "edited"))
@@ -131,6 +133,13 @@ impl RegistrationBuilder {
     /// through (default: sensors unknown).
     pub fn sensors_at_origin(mut self, yes: bool) -> Self {
         self.sensors_at_origin = yes;
+        self
+    }
+
+    /// How verification with known sensors weighs free space against support (default:
+    /// [`crate::free_space::FreeSpaceConfig::default`]'s rule).
+    pub fn free_space_rule(mut self, rule: crate::free_space::FreeSpaceRule) -> Self {
+        self.free_space_rule = Some(rule);
         self
     }
 
@@ -272,6 +281,9 @@ impl Registration {
         config.knn = s.knn;
         config.verify_hypotheses = s.verify_hypotheses;
         config.sensors_at_origin = s.sensors_at_origin;
+        if let Some(rule) = s.free_space_rule {
+            config.free_space.rule = rule;
+        }
         if matches!(self.descriptor, AnyDescriptor::MsSvConv(..)) {
             config.describe_at = DescribeAt::BaseGrid;
         }

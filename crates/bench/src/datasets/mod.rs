@@ -69,7 +69,8 @@ pub struct Fragment {
     pub edits: Vec<PointEdit>,
     /// Where the cloud's sensor was, in the file's frame, when the dataset says: the origin
     /// for scans stored in their sensor's frame (3DMatch fragments in their first camera's,
-    /// depth frames, simulated scans); `None` when unknown.
+    /// depth frames, scan folders with a `sensors.txt` saying `origin`, as the simulators
+    /// write); `None` when unknown.
     pub sensor_in_file: Option<Point3<f64>>,
 }
 

@@ -9,6 +9,10 @@
 //!   (`msreg_io::read_pose_list_csv`); a list without those columns has no usable
 //!   pose and is reported.
 //!
+//! A scan's sensor is known to be at its file frame's origin only where the folder holds a
+//! [`SENSORS_FILE`] that says `origin` (as `simulate-scans` and `simulate-rooms` write):
+//! pose files do not say, and a Stanford scan's frame is not its scanner's.
+//!
 //! Scans are paired in the pose file's order: scan `k + gap` (source) onto scan `k`
 //! (target), `t_tgt_from_src = T_world_from_k⁻¹ · T_world_from_(k+gap)`.
 
@@ -22,6 +26,17 @@ use super::{
     sorted_files,
 };
 use crate::error::{Error, Result};
+
+/// The file of a scan folder that says where its scans' sensors were: `origin` (each scan
+/// in its sensor's frame).
+pub const SENSORS_FILE: &str = "sensors.txt";
+
+/// The sensor position of the scans of `dir`, in each file's frame, when its
+/// [`SENSORS_FILE`] says `origin`; `None` otherwise.
+fn sensor_in_files(dir: &Path) -> Option<Point3<f64>> {
+    let text = std::fs::read_to_string(dir.join(SENSORS_FILE)).ok()?;
+    (text.trim() == "origin").then(Point3::origin)
+}
 
 /// Parses a Stanford `.conf`: each `bmesh <file> tx ty tz qx qy qz qw` line gives the scan's
 /// `T_world_from_scan = [R(q)ᵀ | t]`. The file stores the rotation's conjugate: with the
@@ -106,6 +121,7 @@ pub fn load(root: &Path, options: &LoadOptions) -> Result<PairList> {
     dirs.extend(sorted_dirs(root)?);
     for dir in dirs {
         let files = pose_files(&dir, &mut list)?;
+        let sensor_in_file = sensor_in_files(&dir);
         let several = files.len() > 1;
         for (pose_file, poses) in files {
             let scene = if several {
@@ -131,7 +147,7 @@ pub fn load(root: &Path, options: &LoadOptions) -> Result<PairList> {
                     source: CloudSource::File(path.to_path_buf()),
                     t_applied: None,
                     edits: Vec::new(),
-                    sensor_in_file: Some(Point3::origin()),
+                    sensor_in_file,
                 };
                 list.pairs.push(EvalPair {
                     scene: scene.clone(),
@@ -147,4 +163,22 @@ pub fn load(root: &Path, options: &LoadOptions) -> Result<PairList> {
         }
     }
     Ok(list)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sensors_are_at_the_origin_only_where_the_folder_says() {
+        let dir = std::env::temp_dir().join(format!("msreg-sensors-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let _ = std::fs::remove_file(dir.join(SENSORS_FILE));
+        assert_eq!(sensor_in_files(&dir), None, "no file: unknown");
+        std::fs::write(dir.join(SENSORS_FILE), "origin\n").unwrap();
+        assert_eq!(sensor_in_files(&dir), Some(Point3::origin()));
+        std::fs::write(dir.join(SENSORS_FILE), "somewhere\n").unwrap();
+        assert_eq!(sensor_in_files(&dir), None);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

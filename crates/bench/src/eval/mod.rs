@@ -83,7 +83,8 @@ pub struct EvalConfig {
     /// confident (issue #22) instead of the mutual matches; FMR keeps the mutual test.
     pub knn: Option<usize>,
     /// Verify this many of the estimator's hypotheses on the dense clouds, the best ICP
-    /// fitness winning ([`msreg::PipelineConfig::verify_hypotheses`]; needs `refine`).
+    /// fitness winning, or the free-space rule with `free_space`
+    /// ([`msreg::PipelineConfig::verify_hypotheses`]; needs `refine`).
     pub verify: Option<usize>,
     /// Give verification the sensor positions the dataset knows
     /// ([`crate::datasets::Fragment::viewpoint`]), so that it chooses by free space

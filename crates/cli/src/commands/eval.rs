@@ -78,14 +78,14 @@ pub struct EvalArgs {
     #[arg(long, value_name = "K", requires = "refine", value_parser = clap::value_parser!(u16).range(1..))]
     verify: Option<u16>,
     /// With `--verify`: give verification the sensor positions the dataset knows (3DMatch
-    /// fragments, depth frames and posed scans in their sensors' frames; a pair list's
-    /// `sensors=`), so that the best supported hypothesis that puts at most 5 % of the points
+    /// fragments, depth frames and scan folders whose `sensors.txt` says `origin` are in
+    /// their sensors' frames; a pair list's `sensors=`), so that the best supported hypothesis that puts at most 5 % of the points
     /// where a sensor saw empty space wins.
     #[arg(long, requires = "verify")]
     free_space: bool,
     /// With `--free-space`: discount each hypothesis's support by (1 − its free-space
     /// fraction)^POWER instead of setting aside those above 5 %.
-    #[arg(long, value_name = "POWER", requires = "free_space")]
+    #[arg(long, value_name = "POWER", requires = "free_space", value_parser = discount_power)]
     free_space_discount: Option<f64>,
     /// TEASER noise bound, metres (default: 0.1 scaled by voxel / 0.025).
     #[arg(long)]
@@ -379,4 +379,14 @@ fn run_sweep_command(args: &EvalArgs, c: &EvalConfig, sweep: &Sweep) -> anyhow::
     println!("table: {stem}.md; per-level results under {}", dir.join(&method).display());
     let complete = mine.levels.iter().all(|l| l.failed == 0);
     Ok(if complete { ExitCode::SUCCESS } else { ExitCode::from(1) })
+}
+
+/// A free-space discount's power: finite and not negative.
+pub(crate) fn discount_power(text: &str) -> Result<f64, String> {
+    let power: f64 = text.parse().map_err(|e| format!("{text}: {e}"))?;
+    if power.is_finite() && power >= 0.0 {
+        Ok(power)
+    } else {
+        Err(format!("{text}: the power must be finite and not negative"))
+    }
 }

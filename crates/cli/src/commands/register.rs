@@ -93,6 +93,11 @@ pub struct RegisterArgs {
     /// first camera's, a range scan): `--verify` then reads what each sensor saw through.
     #[arg(long)]
     sensors_at_origin: bool,
+    /// With `--sensors-at-origin`: discount each hypothesis's support by (1 − its free-space
+    /// fraction)^POWER instead of setting aside those above 5 % (10 did best held out).
+    #[arg(long, value_name = "POWER", requires = "sensors_at_origin",
+          value_parser = crate::commands::eval::discount_power)]
+    free_space_discount: Option<f64>,
     /// Print exactly one JSON object on stdout (and no log).
     #[arg(long)]
     pub(crate) json: bool,
@@ -293,6 +298,9 @@ pub(crate) fn builder(args: &RegisterArgs) -> msreg::RegistrationBuilder {
     }
     if let Some(k) = args.verify {
         builder = builder.verify_hypotheses(usize::from(k));
+    }
+    if let Some(power) = args.free_space_discount {
+        builder = builder.free_space_rule(msreg::free_space::FreeSpaceRule::Discount { power });
     }
     builder.sensors_at_origin(args.sensors_at_origin)
 }

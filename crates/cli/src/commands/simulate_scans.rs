@@ -100,5 +100,7 @@ pub(crate) fn write_posed_views<'a>(
     }
     let pose_file = folder.join("poses_world_from_scan.txt");
     msreg_io::write_named_poses(&pose_file, &poses)?;
+    // Each view is in its camera's frame: `eval --free-space` may read the sensors there.
+    std::fs::write(folder.join(msreg_bench::datasets::scans::SENSORS_FILE), "origin\n")?;
     Ok(pose_file)
 }

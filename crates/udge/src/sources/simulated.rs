@@ -408,10 +408,13 @@ impl SimulatedScans {
                 UnitQuaternion::from_axis_angle(&Vector3::y_axis(), (15f64 * along_m).to_radians());
             let t_first_from_frame = Isometry3::from_parts(step.into(), turn);
             let t_world_from_frame = t_world_from_camera * t_first_from_frame;
-            // A frame that sees nothing in range adds nothing.
-            if let Ok(frame) =
-                self.options.camera.scan(scene, &t_world_from_frame, noise_seed ^ k as u64)
-            {
+            // A frame that sees nothing in range adds nothing. The frame index goes in the
+            // high bits: the two views' seeds differ in the low ones.
+            if let Ok(frame) = self.options.camera.scan(
+                scene,
+                &t_world_from_frame,
+                noise_seed ^ ((k as u64) << 32),
+            ) {
                 positions.extend(frame.transformed(&t_first_from_frame).positions());
             }
         }
