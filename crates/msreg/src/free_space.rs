@@ -182,24 +182,24 @@ pub(crate) struct Evidence {
 /// hypothesis.
 pub(crate) fn choose(evidence: &[Evidence], rule: FreeSpaceRule) -> Option<usize> {
     let support = |e: &Evidence| e.matches_within_voxel as f64;
+    let all = || evidence.iter().enumerate();
     match rule {
-        FreeSpaceRule::Threshold { max_fraction } => {
-            let admitted = |e: &&Evidence| e.free_space.fraction() <= max_fraction;
-            first_max(evidence, |e| if admitted(&e) { support(e) } else { f64::NEG_INFINITY })
-                .filter(|&i| admitted(&&evidence[i]))
-                .or_else(|| first_max(evidence, |e| -e.free_space.fraction()))
-        }
-        FreeSpaceRule::Discount { power } => {
-            first_max(evidence, |e| support(e) * (1.0 - e.free_space.fraction()).powf(power))
-        }
+        FreeSpaceRule::Threshold { max_fraction } => first_max(
+            all()
+                .filter(|(_, e)| e.free_space.fraction() <= max_fraction)
+                .map(|(i, e)| (i, support(e))),
+        )
+        .or_else(|| first_max(all().map(|(i, e)| (i, -e.free_space.fraction())))),
+        FreeSpaceRule::Discount { power } => first_max(
+            all().map(|(i, e)| (i, support(e) * (1.0 - e.free_space.fraction()).powf(power))),
+        ),
     }
 }
 
-/// The first position of the largest `score`.
-fn first_max(evidence: &[Evidence], score: impl Fn(&Evidence) -> f64) -> Option<usize> {
+/// The position of the first largest score among `(position, score)` pairs.
+pub(crate) fn first_max(scores: impl IntoIterator<Item = (usize, f64)>) -> Option<usize> {
     let mut best: Option<(usize, f64)> = None;
-    for (i, e) in evidence.iter().enumerate() {
-        let s = score(e);
+    for (i, s) in scores {
         if best.is_none_or(|(_, b)| s > b) {
             best = Some((i, s));
         }

@@ -23,7 +23,7 @@ use nalgebra::{Isometry3, Point3};
 
 use crate::Result;
 use crate::estimator::ransac_config;
-use crate::free_space::{Evidence, FreeSpaceCheck, choose, matches_within};
+use crate::free_space::{Evidence, FreeSpaceCheck, choose, first_max, matches_within};
 use crate::{AnyDescriptor, AnyEstimator, DescribeAt, Error, NormalsTowards, PipelineConfig};
 
 /// Correspondences kept by the k-nearest matcher ([`PipelineConfig::knn`]): what SC²-PCR's
@@ -638,14 +638,7 @@ where
                 choose(&evidence, config.free_space.rule)
             }
             None => {
-                let mut best: Option<usize> = None;
-                for (i, c) in candidates.iter().enumerate() {
-                    let fitness = c.refinement.fitness;
-                    if best.is_none_or(|b| fitness > candidates[b].refinement.fitness) {
-                        best = Some(i);
-                    }
-                }
-                best
+                first_max(candidates.iter().enumerate().map(|(i, c)| (i, c.refinement.fitness)))
             }
         };
         // No hypothesis counts as found: the estimator's first (its best guess, for
